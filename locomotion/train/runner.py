@@ -129,6 +129,10 @@ def train(request: TrainRequest) -> Path | None:
     seed = request.seed + where.rank  # each rank draws its own envs, randomization and exploration
     torch.manual_seed(seed)
     env = LocomotionEnv(request.task, request.num_envs, device=request.device, seed=seed)
+    if env.device.startswith("cuda"):
+        # TF32 tensor cores for float32 matmuls: several times faster updates of the large critics,
+        # with rounding far below the noise of RL's gradients.
+        torch.set_float32_matmul_precision("high")
     deadline = time.monotonic() + 60 * request.minutes if request.minutes is not None else None
     runner: Runner | OffPolicyRunner
     if request.algo == "ppo":
