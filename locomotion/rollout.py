@@ -23,6 +23,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -99,7 +100,8 @@ class Rollout:
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: np.asarray(v) for k, v in vars(self).items()}
-        np.savez_compressed(path, format=np.array(FORMAT), version=np.array(VERSION), **arrays)
+        header = {"format": np.array(FORMAT), "version": np.array(VERSION)}
+        np.savez_compressed(path, **cast(dict[str, Any], header | arrays))
 
     @classmethod
     def load(cls, path: Path) -> Rollout:

@@ -31,6 +31,10 @@ def mlp(in_dim: int, hidden_dims: tuple[int, ...], out_dim: int, activation: str
 class Normalizer(nn.Module):
     """x̂ = (x − μ) / (σ + ε), with μ and σ² the mean and variance of every sample `update` has seen."""
 
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
+
     def __init__(self, dim: int, eps: float = 1e-2):
         super().__init__()
         self.eps = eps

@@ -167,8 +167,10 @@ class LocomotionEnv:
         ran = mask & (self.episode_length > 0)
         walked = (self.state.base_pos[:, :2] - self.origins[:, :2]).norm(dim=1)
         commanded = self.commands.value[:, :2].norm(dim=1) * self.cfg.episode_length_s
-        self.terrain_curriculum.update(ran, walked, commanded)
-        self.origins = torch.where(mask[:, None], self.terrain_curriculum.origins(), self.origins)
+        curriculum = self.terrain_curriculum
+        assert curriculum is not None, "called on terrain tasks only"
+        curriculum.update(ran, walked, commanded)
+        self.origins = torch.where(mask[:, None], curriculum.origins(), self.origins)
 
     def _command_curriculum(self, tracking_per_s: torch.Tensor) -> None:
         """Widen the vx range once closed episodes earn `threshold` of the tracking reward's maximum."""

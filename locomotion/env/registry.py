@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, cast
 
 import torch
 
@@ -24,7 +24,7 @@ class Registry:
 
     def __init__(self, kind: str):
         self.kind = kind
-        self._terms: dict[str, Callable] = {}
+        self._terms: dict[str, Callable[..., Any]] = {}
 
     def register(self, term: Callable) -> Callable:
         self._terms[term.__name__] = term
@@ -39,8 +39,8 @@ class Registry:
             raise unknown_name(f"{self.kind} term", name, self._terms)
         term = self._terms[name]
         kwargs = check_params(term, params, where)
-        if inspect.isclass(term):
-            return term(env, **kwargs)
+        if isinstance(term, type):  # a stateful term: its instances hold the state and are called
+            return cast(TermFn, term(env, **kwargs))
         return lambda env: term(env, **kwargs)
 
 

@@ -16,6 +16,7 @@ import torch
 import warp as wp
 
 from locomotion.sim.device import resolve_device
+from locomotion.sim.kernels import set_state
 from locomotion.sim.scene import Scene
 
 # Model fields with one copy per world, so that domain randomization can write them in place.
@@ -43,25 +44,6 @@ _MAX_PAIR_CONTACTS = {
     frozenset({_G.mjGEOM_CAPSULE}): 2,
     frozenset({_G.mjGEOM_BOX}): 8,
 }
-
-
-@wp.kernel
-def _set_state(
-    # In:
-    reset_in: wp.array[bool],
-    qpos_in: wp.array2d[float],
-    qvel_in: wp.array2d[float],
-    # Data out:
-    qpos_out: wp.array2d[float],
-    qvel_out: wp.array2d[float],
-):
-    worldid, i = wp.tid()
-    if not reset_in[worldid]:
-        return
-    if i < qpos_out.shape[1]:
-        qpos_out[worldid, i] = qpos_in[worldid, i]
-    if i < qvel_out.shape[1]:
-        qvel_out[worldid, i] = qvel_in[worldid, i]
 
 
 class BatchedSim:
@@ -177,7 +159,7 @@ class BatchedSim:
         mjw.reset_data(self.model, self.data, reset=self._reset_mask)
         width = max(self.data.qpos.shape[1], self.data.qvel.shape[1])
         wp.launch(
-            _set_state,
+            set_state,
             dim=(self.num_worlds, width),
             inputs=[self._reset_mask, self._reset_qpos, self._reset_qvel],
             outputs=[self.data.qpos, self.data.qvel],

@@ -134,6 +134,8 @@ def compile_xml(xml: str, terrain_heights: np.ndarray | None = None) -> mujoco.M
     """Rebuild a scene's model from `Scene.xml`, restoring its heightfield from `terrain_heights`."""
     spec = mujoco.MjSpec.from_string(xml)
     for hfield in spec.hfields:
+        if terrain_heights is None:
+            raise ValueError("this scene has a heightfield: pass its terrain_heights")
         hfield.nrow, hfield.ncol = terrain_heights.shape
         hfield.userdata = normalized_heights(terrain_heights).ravel().tolist()
     return spec.compile()

@@ -110,8 +110,10 @@ class LiveViewer:
                     return Command(None)
                 return None  # a slider moved, but the task's commands rule
 
-            for widget in (override, *sliders):
-                widget.on_update(enqueue(requests, command_request))
+            on_change = enqueue(requests, command_request)
+            override.on_update(on_change)
+            for slider in sliders:
+                slider.on_update(on_change)
         with gui.add_folder("Plots"):
             self._plots = TrackingPlots(gui, source.reward_names)
 

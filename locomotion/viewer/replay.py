@@ -186,7 +186,7 @@ class ReplayViewer:
         file, robot = self._robots[self._selected]
         with self._server.atomic():
             self.scene.show(self._time_s)
-            self._timeline.value = self._time_s
+            self._timeline.value = self._time_s  # type: ignore[misc]  # viser's setter, unseen by mypy
             if self._follow:
                 rollout = self.scene.rollouts[file]
                 frame = rollout.frame(self.scene.step_of(rollout, self._time_s))
