@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import copy
 import itertools
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import torch
 from tensordict import TensorDict
@@ -31,9 +31,10 @@ def mlp(in_dim: int, hidden_dims: tuple[int, ...], out_dim: int, activation: str
 class Normalizer(nn.Module):
     """x̂ = (x − μ) / (σ + ε), with μ and σ² the mean and variance of every sample `update` has seen."""
 
-    mean: torch.Tensor
-    var: torch.Tensor
-    count: torch.Tensor
+    if TYPE_CHECKING:  # the buffers' types, for mypy only: TorchScript rejects these annotations
+        mean: torch.Tensor
+        var: torch.Tensor
+        count: torch.Tensor
 
     def __init__(self, dim: int, eps: float = 1e-2):
         super().__init__()
