@@ -17,7 +17,9 @@ from torch.utils.tensorboard import SummaryWriter
 
 from locomotion.train.distributed import any_rank
 
-METRICS_CSV = "metrics.csv"  # long format: iteration, wall_time_s, tag, value
+# Long format: iteration, wall_time_s, tag, value. wall_time_s counts training time; a resumed run's
+# clock goes on from its last row, so the downtime between a kill and the resume is left out.
+METRICS_CSV = "metrics.csv"
 
 
 class LearnerDiverged(RuntimeError):
@@ -36,12 +38,13 @@ class RunWriter(LogWriter):
     """rsl_rl's log writer: every scalar goes to TensorBoard and to `metrics.csv`."""
 
     def __init__(self, log_dir: str):
+        path = Path(log_dir) / METRICS_CSV
+        self._start = time.monotonic() - _logged_seconds(path)
         self._tensorboard = SummaryWriter(log_dir=log_dir, flush_secs=10)
-        self._file = open(Path(log_dir) / METRICS_CSV, "a", newline="")  # noqa: SIM115  (open for the run)
+        self._file = open(path, "a", newline="")  # noqa: SIM115  (open for the run)
         self._csv = csv.writer(self._file)
         if self._file.tell() == 0:
             self._csv.writerow(["iteration", "wall_time_s", "tag", "value"])
-        self._start = time.monotonic()
 
     def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
         self._tensorboard.add_scalar(tag, scalar_value, global_step)
@@ -55,6 +58,14 @@ class RunWriter(LogWriter):
     def stop(self) -> None:
         self._tensorboard.close()
         self._file.close()
+
+
+def _logged_seconds(path: Path) -> float:
+    """The last wall_time_s of a metrics.csv, or 0 when there is none yet."""
+    if not path.exists():
+        return 0.0
+    with open(path, newline="") as f:
+        return max((float(row["wall_time_s"]) for row in csv.DictReader(f)), default=0.0)
 
 
 def read_metrics(run_dir: Path) -> dict[str, list[tuple[int, float, float]]]:

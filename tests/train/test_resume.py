@@ -76,3 +76,6 @@ def test_resume_after_sigkill(tmp_path):
     assert max(iterations) == resumed["iter"]
     value_loss_iterations = [int(r["iteration"]) for r in rows if r["tag"] == "Loss/value"]
     assert value_loss_iterations == sorted(set(value_loss_iterations))  # no iteration logged twice
+    # The training clock went on from the last row before the kill instead of restarting at zero.
+    seconds = [float(r["wall_time_s"]) for r in rows]
+    assert seconds == sorted(seconds)
