@@ -93,7 +93,8 @@ def _train_and_evaluate(ablation: Ablation, value: str, seed: int, run_dir: Path
         save_terrain_matrix(rows, run_dir / "eval", ablation.label(value))
         summary = {
             "success_rate": float(np.mean([r["success_rate"] for r in rows])),
-            "lin_vel_error": float(np.mean([r["lin_vel_error"] for r in rows])),
+            # over the cells where some step was measured (success_rate counts the others)
+            "lin_vel_error": float(np.nanmean([r["lin_vel_error"] for r in rows])),
         }
     else:
         rows = []

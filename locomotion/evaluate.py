@@ -6,8 +6,10 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -56,9 +58,10 @@ class TrackingMetrics:
         return (self.end_xy - self.start_xy).norm(dim=1)
 
     def summary(self, envs: torch.Tensor | None = None) -> dict[str, float]:
-        """Means over `envs` (a bool mask; all by default)."""
+        """Means over `envs` (a bool mask; all by default). The errors are NaN, not 0, when no step
+        was counted (every robot fell within the warm-up)."""
         envs = torch.ones_like(self.up) if envs is None else envs
-        samples = self.samples[envs].sum().clamp(min=1)
+        samples = self.samples[envs].sum()
         return {
             "lin_vel_error": (self.lin_error[envs].sum() / samples).item(),
             "yaw_rate_error": (self.yaw_error[envs].sum() / samples).item(),
@@ -193,6 +196,19 @@ def terrain_matrix(
     return rows
 
 
+def json_text(data: Any) -> str:
+    """Strict JSON of a report, with NaN (an error no step measured) as null."""
+
+    def strict(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {k: strict(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [strict(v) for v in x]
+        return None if isinstance(x, float) and math.isnan(x) else x
+
+    return json.dumps(strict(data), indent=2, allow_nan=False) + "\n"
+
+
 def save_terrain_matrix(rows: list[dict], out_dir: Path, title: str) -> list[Path]:
     """terrain_matrix.csv, .json and a heatmap .png of success by type × level, in `out_dir`."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -201,6 +217,6 @@ def save_terrain_matrix(rows: list[dict], out_dir: Path, title: str) -> list[Pat
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    paths[1].write_text(json.dumps(rows, indent=2) + "\n")
+    paths[1].write_text(json_text(rows))
     save_heatmaps({title: rows}, paths[2])
     return paths

@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 from locomotion.cli.common import add_env_options, add_overrides, formatter
 from locomotion.config import load_task
-from locomotion.evaluate import eval_env, evaluate, format_report, save_terrain_matrix, terrain_matrix
+from locomotion.evaluate import (
+    eval_env,
+    evaluate,
+    format_report,
+    json_text,
+    save_terrain_matrix,
+    terrain_matrix,
+)
 from locomotion.policy import bundled_policy
 from locomotion.sim.device import resolve_device
 from locomotion.train.checkpoint import load_checkpoint
@@ -55,5 +61,5 @@ def run(args: argparse.Namespace) -> None:
     report = evaluate(eval_env(task, args.num_envs, device), checkpoint)
     print(format_report(report))
     out = args.json or Path(f"eval-{task.name}.json")
-    out.write_text(json.dumps(dataclasses.asdict(report), indent=2) + "\n")
+    out.write_text(json_text(dataclasses.asdict(report)))
     print(f"wrote {out}")

@@ -1,0 +1,57 @@
+"""The eval metrics on hand-made steps: the tracking errors' equations, and no error where no step
+was measured."""
+
+from __future__ import annotations
+
+import json
+import math
+from types import SimpleNamespace
+
+import torch
+
+from locomotion.evaluate import TrackingMetrics, json_text
+
+
+def _env(lin_vel, ang_vel, command):
+    n = len(lin_vel)
+    state = SimpleNamespace(
+        base_pos=torch.zeros(n, 3),
+        base_lin_vel=torch.tensor(lin_vel),
+        base_ang_vel=torch.tensor(ang_vel),
+    )
+    return SimpleNamespace(
+        num_envs=n,
+        device="cpu",
+        state=state,
+        commands=SimpleNamespace(value=torch.tensor(command)),
+        step_dt=0.02,
+    )
+
+
+def _step(metrics, terminated):
+    metrics.add(SimpleNamespace(terminated=torch.tensor(terminated)))
+
+
+def test_errors_follow_their_equations_after_the_warm_up():
+    # command (1, 0, 0.5), velocity (0.6, 0.3, ·, ω_z = 0): ‖(0.4, −0.3)‖ = 0.5 m/s, |0.5 − 0| = 0.5 rad/s
+    env = _env([[0.6, 0.3, 0.0]], [[0.0, 0.0, 0.0]], [[1.0, 0.0, 0.5]])
+    metrics = TrackingMetrics(env, warmup_steps=1)
+    _step(metrics, [False])  # the warm-up step: not counted
+    env.state.base_lin_vel[:] = torch.tensor([0.6, 0.3, 0.0])
+    _step(metrics, [False])
+    env.state.base_lin_vel[:] = torch.tensor([1.0, 0.0, 0.0])  # perfect tracking of vx, vy
+    _step(metrics, [False])
+    summary = metrics.summary()
+    assert math.isclose(summary["lin_vel_error"], 0.25, abs_tol=1e-6)  # (0.5 + 0) / 2 counted steps
+    assert math.isclose(summary["yaw_rate_error"], 0.5, abs_tol=1e-6)
+    assert summary["fall_rate"] == 0.0
+
+
+def test_no_error_is_reported_when_every_robot_fell_in_the_warm_up():
+    env = _env([[0.0, 0.0, 0.0]] * 2, [[0.0, 0.0, 0.0]] * 2, [[1.0, 0.0, 0.0]] * 2)
+    metrics = TrackingMetrics(env, warmup_steps=5)
+    _step(metrics, [True, True])
+    summary = metrics.summary()
+    assert math.isnan(summary["lin_vel_error"]) and math.isnan(summary["yaw_rate_error"])
+    assert summary["fall_rate"] == 1.0
+    assert json.loads(json_text({"overall": summary}))["overall"]["lin_vel_error"] is None
