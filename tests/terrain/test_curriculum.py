@@ -24,6 +24,19 @@ def test_promote_demote_and_wrap():
     assert new.tolist() == [4, 3, 2, 0, 2, 4]
 
 
+def test_a_policy_promoted_every_episode_settles_at_two_thirds_of_the_top_level():
+    # Restarts are uniform, so level k holds the robots that restarted at or below it: its share is
+    # ∝ k + 1, and the mean is Σ k (k + 1) / Σ (k + 1) = 2 (L − 1) / 3, i.e. 6 for 10 levels.
+    n, num_levels, generator = 20000, 10, torch.Generator().manual_seed(0)
+    level, means = torch.randint(0, 5, (n,), generator=generator), []
+    far = torch.full((n,), 10.0)  # every robot walks more than half a tile, every episode
+    for _ in range(300):
+        restart = torch.randint(0, num_levels, (n,), generator=generator)
+        level = next_levels(level, far, far, tile_size=8.0, num_levels=num_levels, random_level=restart)
+        means.append(level.float().mean().item())
+    assert abs(sum(means[100:]) / 200 - 2 * (num_levels - 1) / 3) < 0.02
+
+
 def test_curriculum_off_spreads_robots_over_levels():
     terrain = generate(TerrainConfig(kind="grid", num_levels=10, num_cols=2))
     curriculum = TerrainCurriculum(
