@@ -70,7 +70,8 @@ def main() -> None:
         command += [item for value in args.set for item in ("--set", value)]
         print(f"== {algo}: training for {minutes} min", flush=True)
         with open(run_dir / "train.log", "w") as log:
-            subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=True)
+            if subprocess.run(command, stdout=log, stderr=subprocess.STDOUT).returncode != 0:
+                raise SystemExit(f"{algo} training failed; see {run_dir / 'train.log'}")
         table.append(race_row(run_dir, eval_curve(run_dir, bar_from(args), args.every)))
 
     with open(args.out / "race.csv", "w", newline="") as f:
