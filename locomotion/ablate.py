@@ -103,9 +103,12 @@ def _train_and_evaluate(ablation: Ablation, value: str, seed: int, run_dir: Path
     (run_dir / DONE).write_text(json.dumps(done, indent=2) + "\n")
 
 
-def _curve(runs: list[Path], tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+Metrics = dict[str, list[tuple[int, float, float]]]  # one run's, from read_metrics
+
+
+def _curve(seeds: list[Metrics], tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Mean and std over seeds of `tag`, on the iterations every seed logged."""
-    per_seed = [{it: value for it, _, value in read_metrics(run).get(tag, [])} for run in runs]
+    per_seed = [{it: value for it, _, value in metrics.get(tag, [])} for metrics in seeds]
     common = sorted(set.intersection(*(set(s) for s in per_seed)))
     if not common:
         return None
@@ -121,12 +124,13 @@ def write_report(ablation: Ablation) -> Path:
     out = ablation.out
     runs = {v: [ablation.run_dir(v, s) for s in range(ablation.seeds)] for v in ablation.values}
     done = {v: [json.loads((r / DONE).read_text()) for r in rs] for v, rs in runs.items()}
+    metrics = {v: [read_metrics(r) for r in rs] for v, rs in runs.items()}
     figures = []
     for tag, name, ylabel in (
         ("Train/mean_step_reward", "learning_curves.png", "mean reward per step"),
         ("Curriculum/mean_level", "terrain_level.png", "mean terrain level"),
     ):
-        curves = {ablation.label(v): c for v, rs in runs.items() if (c := _curve(rs, tag)) is not None}
+        curves = {ablation.label(v): c for v, ms in metrics.items() if (c := _curve(ms, tag)) is not None}
         if curves:
             save_curves(curves, out / name, ylabel)
             figures.append((ylabel, name))
@@ -155,15 +159,9 @@ def write_report(ablation: Ablation) -> Path:
         "| " + " | ".join(header) + " |",
         "|" + " --- |" * len(header),
     ]
-    for value, rs in runs.items():
-        final_return = [
-            read_metrics(r)["Train/mean_reward"][-1][2] for r in rs if "Train/mean_reward" in read_metrics(r)
-        ]
-        levels = [
-            read_metrics(r)["Curriculum/mean_level"][-1][2]
-            for r in rs
-            if "Curriculum/mean_level" in read_metrics(r)
-        ]
+    for value, ms in metrics.items():
+        final_return = [m["Train/mean_reward"][-1][2] for m in ms if "Train/mean_reward" in m]
+        levels = [m["Curriculum/mean_level"][-1][2] for m in ms if "Curriculum/mean_level" in m]
         cells = [
             f"`{ablation.label(value)}`",
             _mean_std(final_return) if final_return else "-",

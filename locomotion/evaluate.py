@@ -180,7 +180,8 @@ def terrain_matrix(
     metrics = TrackingMetrics(env, warmup_steps=round(spec.warmup_s / env.step_dt))
     run_policy(env, checkpoint, round(spec.terrain_duration_s / env.step_dt), metrics)
     commanded = float(torch.tensor(spec.terrain_command[:2]).norm()) * spec.terrain_duration_s
-    success = metrics.up & (metrics.distance() >= spec.success_progress * commanded)
+    distance = metrics.distance()
+    success = metrics.up & (distance >= spec.success_progress * commanded)
     rows = []
     for k, (name, lv) in enumerate(cells):
         envs = cell == k
@@ -189,7 +190,7 @@ def terrain_matrix(
                 "type": name,
                 "level": lv,
                 "success_rate": success[envs].float().mean().item(),
-                "distance_m": metrics.distance()[envs].mean().item(),
+                "distance_m": distance[envs].mean().item(),
                 **metrics.summary(envs),
             }
         )

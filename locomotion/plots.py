@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 
-def _pyplot():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -29,7 +29,7 @@ def success_grid(rows: Sequence[dict]) -> tuple[list[str], list[int], np.ndarray
 
 def save_heatmaps(matrices: Mapping[str, Sequence[dict]], path: Path) -> None:
     """Success rate by type × level, one panel per entry of `matrices` (title -> matrix rows)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(matrices), figsize=(4.5 * len(matrices) + 1, 4), squeeze=False)
     image = None
     for ax, (title, rows) in zip(axes[0], matrices.items(), strict=True):
@@ -51,7 +51,7 @@ def save_curves(
     series: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]], path: Path, ylabel: str
 ) -> None:
     """Mean ± std curves: label -> (x, mean, std)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for label, (x, mean, std) in series.items():
         ax.plot(x, mean, label=label)

@@ -12,6 +12,7 @@ from typing import NoReturn
 
 import torch
 
+from locomotion.algos import ALGORITHMS as OFF_POLICY
 from locomotion.cli.common import (
     add_env_options,
     add_overrides,
@@ -26,7 +27,7 @@ from locomotion.train.distributed import rank_device, ranks
 from locomotion.train.runner import TrainRequest, train
 
 DEFAULT_ITERATIONS = 1000
-ALGORITHMS = ("ppo", "sac", "td3")
+ALGORITHMS = ("ppo", *OFF_POLICY)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -76,8 +77,7 @@ def run(args: argparse.Namespace) -> None:
         task = load_task(args.task, tuple(args.overrides))
         device, num_envs = device_and_envs(args)
         device = rank_device(device)
-        stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
-        run_dir = args.run_dir or Path("runs") / task.name / stamp
+        run_dir = args.run_dir or _default_run_dir(task.name)
         if (run_dir / "config.json").exists():
             raise UserInputError(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
         if ranks().is_main:  # the other ranks of a torchrun write nothing
@@ -115,8 +115,7 @@ def _launch_torchrun(args: argparse.Namespace) -> NoReturn:
     if args.resume is None and args.run_dir is None:
         if args.task is None:
             raise UserInputError("Give a TASK to train, or --resume RUN_DIR")
-        stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
-        argv += ["--run-dir", str(Path("runs") / load_task(args.task, tuple(args.overrides)).name / stamp)]
+        argv += ["--run-dir", str(_default_run_dir(load_task(args.task, tuple(args.overrides)).name))]
     command = [
         sys.executable,
         "-m",
@@ -126,6 +125,10 @@ def _launch_torchrun(args: argparse.Namespace) -> NoReturn:
         "locomotion",
     ]
     os.execv(sys.executable, [*command, *argv])
+
+
+def _default_run_dir(task_name: str) -> Path:
+    return Path("runs") / task_name / datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
 
 
 def _resume_request(args: argparse.Namespace) -> TrainRequest:

@@ -4,16 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from locomotion.plots import pyplot
 from locomotion.terrain.grid import Terrain
 
 
 def save_preview(terrain: Terrain, path: Path, title: str) -> None:
     """Write a PNG of the height map with tile boundaries, type labels (columns) and levels (rows)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     rows, cols = terrain.heights.shape
     x0, y0 = terrain.origin
     extent = (x0, x0 + cols * terrain.resolution, y0, y0 + rows * terrain.resolution)
