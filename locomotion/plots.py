@@ -30,7 +30,10 @@ def success_grid(rows: Sequence[dict]) -> tuple[list[str], list[int], np.ndarray
 def save_heatmaps(matrices: Mapping[str, Sequence[dict]], path: Path) -> None:
     """Success rate by type × level, one panel per entry of `matrices` (title -> matrix rows)."""
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(matrices), figsize=(4.5 * len(matrices) + 1, 4), squeeze=False)
+    # shared y: only the first panel names the types, so the labels do not run into the panel beside
+    fig, axes = plt.subplots(
+        1, len(matrices), figsize=(4.5 * len(matrices) + 1, 4), squeeze=False, sharey=True
+    )
     image = None
     for ax, (title, rows) in zip(axes[0], matrices.items(), strict=True):
         types, levels, grid = success_grid(rows)
