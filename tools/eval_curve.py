@@ -2,8 +2,10 @@
 
     python tools/eval_curve.py RUN_DIR [--every K] [--bar-lin 0.15 --bar-yaw 0.2 --bar-falls 0.02]
 
-Prints one row per checkpoint: iteration, training minutes at that iteration (from metrics.csv),
-the `locomotion eval` metrics, and whether the bar is met; writes `eval_curve.csv` in RUN_DIR.
+Prints one row per evaluated checkpoint: iteration, training minutes at that iteration (from
+metrics.csv), the `locomotion eval` metrics, and whether the bar is met; writes `eval_curve.csv` in
+RUN_DIR. With K > 1, the checkpoints skipped just before the first one meeting the bar are evaluated
+too, so that the first meeting it is found exactly.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import argparse
 import csv
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,34 +52,53 @@ def minutes_by_iteration(run_dir: Path) -> dict[int, float]:
     return {it: wall / 60 for it, wall, _ in read_metrics(run_dir)["Perf/steps_per_s"]}
 
 
+def evaluated_indices(count: int, every: int, meets: Callable[[int], bool]) -> list[int]:
+    """The checkpoint indices to evaluate, asking `meets(index)` once per index: every `every`-th
+    and the last; then the ones skipped just before the first that met the bar, in order, until one
+    meets it. So the first index meeting the bar is exact (after the last evaluated one missing it)."""
+    coarse = sorted(set(range(0, count, every)) | {count - 1})
+    met = {index: meets(index) for index in coarse}
+    first = next((index for index in coarse if met[index]), None)
+    if first is not None and first > 0:
+        for index in range(coarse[coarse.index(first) - 1] + 1, first):
+            met[index] = meets(index)
+            if met[index]:
+                break
+    return sorted(met)
+
+
 def eval_curve(run_dir: Path, bar: Bar, every: int = 1, device: str | None = None) -> list[dict[str, Any]]:
-    """One row per evaluated checkpoint (every `every`-th, and the last), printed as it comes and
-    written to RUN_DIR/eval_curve.csv."""
+    """One row per checkpoint of `evaluated_indices`, printed as it comes and written to
+    RUN_DIR/eval_curve.csv in iteration order."""
     checkpoints = sorted(
         (int(m.group(1)), p)
         for p in run_dir.glob("model_*.pt")
         if (m := re.fullmatch(r"model_(\d+)\.pt", p.name))
     )
-    checkpoints = checkpoints[::every] + ([checkpoints[-1]] if (len(checkpoints) - 1) % every else [])
     minutes = minutes_by_iteration(run_dir)
     env = eval_env(read_config(run_dir / "config.json"), None, device)
-    rows = []
+    rows: dict[int, dict[str, Any]] = {}
     print(f"{'iter':>6} {'min':>6} {'lin m/s':>8} {'yaw rad/s':>9} {'falls':>6}  bar")
-    for iteration, path in checkpoints:
+
+    def meets(index: int) -> bool:
+        iteration, path = checkpoints[index]
         m = evaluate(env, path).overall
         row = {"iteration": iteration, "minutes": round(minutes.get(iteration, float("nan")), 2), **m}
         row["bar"] = bar.met(m)
-        rows.append(row)
+        rows[index] = row
         print(
             f"{iteration:6d} {row['minutes']:6.2f} {m['lin_vel_error']:8.3f} {m['yaw_rate_error']:9.3f} "
             f"{100 * m['fall_rate']:5.1f}%  {'met' if row['bar'] else '-'}",
             flush=True,
         )
+        return row["bar"]
+
+    ordered = [rows[index] for index in evaluated_indices(len(checkpoints), every, meets)]
     with open(run_dir / "eval_curve.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(f, fieldnames=list(ordered[0]))
         writer.writeheader()
-        writer.writerows(rows)
-    return rows
+        writer.writerows(ordered)
+    return ordered
 
 
 def first_met(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -88,7 +110,9 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("run_dir", type=Path)
-    parser.add_argument("--every", type=int, default=1, help="evaluate every K-th checkpoint (and the last)")
+    parser.add_argument(
+        "--every", type=int, default=1, help="evaluate every K-th checkpoint (and the last), then refine"
+    )
     parser.add_argument("--device", default=None)
     add_bar_options(parser)
     args = parser.parse_args()

@@ -4,7 +4,7 @@
         [--every 2] [--bar-lin 0.15 --bar-yaw 0.2 --bar-falls 0.02] [--set KEY=VALUE ...]
 
 Each ALGO:MINUTES trains in its own `locomotion train` process (its log in OUT/ALGO/train.log), then
-every K-th checkpoint is evaluated as `tools/eval_curve.py` does. The table printed last, also in
+its checkpoints are evaluated as `tools/eval_curve.py --every K` does. The table printed last, also in
 OUT/race.csv, gives each run's minutes to the bar, its last checkpoint's errors, and its median
 env-steps/s and gradient updates/s over the second half of its iterations (past warm-up and the
 replay buffer's filling), so that all figures come from one machine in one invocation.
@@ -55,7 +55,9 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", metavar="ALGO:MINUTES")
     parser.add_argument("--out", type=Path, required=True, help="a run directory per algorithm goes here")
     parser.add_argument("--num-envs", type=int, default=4096)
-    parser.add_argument("--every", type=int, default=1, help="evaluate every K-th checkpoint (and the last)")
+    parser.add_argument(
+        "--every", type=int, default=1, help="evaluate every K-th checkpoint (and the last), then refine"
+    )
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="passed to train")
     add_bar_options(parser)
     args = parser.parse_args()

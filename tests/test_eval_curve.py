@@ -1,0 +1,35 @@
+"""tools/eval_curve.py: which checkpoints are evaluated to find the first that meets a bar."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "tools"))
+
+from eval_curve import evaluated_indices
+
+
+def search(count: int, every: int, first_meeting: int | None) -> tuple[list[int], list[int]]:
+    asked: list[int] = []
+
+    def meets(index: int) -> bool:
+        asked.append(index)
+        return first_meeting is not None and index >= first_meeting
+
+    return evaluated_indices(count, every, meets), asked
+
+
+def test_the_skipped_checkpoints_before_the_first_meeting_are_searched_until_one_meets():
+    # coarse: 0 3 6 9 (and the last, 10); 6 meets, so 4 then 5 are asked; 5 meets and ends the search
+    indices, asked = search(11, 3, first_meeting=5)
+    assert asked == [0, 3, 6, 9, 10, 4, 5]
+    assert indices == [0, 3, 4, 5, 6, 9, 10]
+
+
+def test_no_refinement_when_every_checkpoint_is_evaluated_or_none_meets():
+    assert search(5, 1, first_meeting=2)[1] == [0, 1, 2, 3, 4]
+    assert search(7, 3, first_meeting=None)[1] == [0, 3, 6]
+    assert search(7, 3, first_meeting=0)[1] == [0, 3, 6]
+
+
+def test_the_last_checkpoint_is_always_evaluated():
+    assert search(8, 3, first_meeting=None)[0] == [0, 3, 6, 7]
