@@ -87,9 +87,6 @@ class TanhPolicy(nn.Module):
     `actions`.
     """
 
-    input_names = ("obs",)
-    output_names = ("actions",)
-
     def __init__(self, cfg: OffPolicyConfig, obs_dim: int, num_actions: int, heads: int):
         super().__init__()
         self.obs_dim, self.num_actions, self.bound = obs_dim, num_actions, cfg.action_bound
@@ -203,6 +200,10 @@ class OffPolicyAlgorithm:
 
     def compute_target(self, batch: Batch) -> torch.Tensor:
         """y [B], the critics' regression target (called without gradients)."""
+        raise NotImplementedError
+
+    def compute_actor_loss(self, batch: Batch) -> Any:
+        """The actor's loss (SAC's also returns the log π its temperature step reuses)."""
         raise NotImplementedError
 
     def actor_step(self, batch: Batch) -> dict[str, torch.Tensor]:

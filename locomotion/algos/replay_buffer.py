@@ -33,7 +33,8 @@ class ReplayBuffer:
     as rsl_rl's PPO does at timeouts. We chose this over having the env return the true final
     observation because that needs a second, side-effect-free pass of the observation terms before
     each reset (their history and noise live in the ObservationManager), and a faulted world has no
-    finite final state to bootstrap from at all. It touches one transition per episode.
+    finite final state to bootstrap from at all. It touches the (up to n) windows that hold each
+    episode's timeout.
     """
 
     def __init__(

@@ -88,7 +88,8 @@ class SAC(OffPolicyAlgorithm):
         self.temperature_optimizer = torch.optim.Adam(
             self.temperature.parameters(), lr=cfg.temperature_learning_rate
         )
-        # H̄ = −|A|
+        # H̄ = −|A|, for the actions as scaled to ±action_bound (log π includes log bound), as CleanRL
+        # does: with bound 2 that is −|A|(1 + log 2) in the unit box's terms, so less exploration
         self.target_entropy = -float(num_actions)
 
     def distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
