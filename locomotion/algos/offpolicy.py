@@ -40,6 +40,7 @@ def check_config(cfg: OffPolicyConfig, name: str) -> None:
             cfg.n_step < cfg.learning_starts <= cfg.buffer_steps,
             "in (n_step, buffer_steps]",
         ),
+        ("gamma", 0 < cfg.gamma <= 1, "in (0, 1]"),
         ("tau", 0 < cfg.tau <= 1, "in (0, 1]"),
         ("action_bound", cfg.action_bound > 0, "> 0"),
         ("save_interval", cfg.save_interval >= 1, ">= 1"),
@@ -49,6 +50,8 @@ def check_config(cfg: OffPolicyConfig, name: str) -> None:
         rules += [
             ("policy_delay", cfg.policy_delay >= 1, ">= 1"),
             ("exploration_std", 0 <= low <= high, "[low, high] with 0 <= low <= high"),
+            ("smoothing_std", cfg.smoothing_std >= 0, ">= 0"),
+            ("smoothing_clip", cfg.smoothing_clip >= 0, ">= 0"),
         ]
     if isinstance(cfg, SACConfig):
         rules += [

@@ -14,7 +14,7 @@ import torch
 from tensordict import TensorDict
 
 from locomotion.algos.offpolicy import Means, OffPolicyRunner, check_config
-from locomotion.config import TD3Config, load_task
+from locomotion.config import SACConfig, TD3Config, load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 from locomotion.policy import build_actor
@@ -205,6 +205,10 @@ def test_bad_values_are_named():
         check_config(TD3Config(n_step=3, learning_starts=3), "td3")
     with pytest.raises(UserInputError, match=r"algo.td3.exploration_std .* got \(0.5, 0.1\)"):
         check_config(TD3Config(exploration_std=(0.5, 0.1)), "td3")
+    with pytest.raises(UserInputError, match=r"algo.sac.gamma must be in \(0, 1\], got 1.5"):
+        check_config(SACConfig(gamma=1.5), "sac")
+    with pytest.raises(UserInputError, match=r"algo.td3.smoothing_clip must be >= 0, got -0.1"):
+        check_config(TD3Config(smoothing_clip=-0.1), "td3")
 
 
 def test_means_weigh_each_value_by_its_samples_and_drop_keys_without_any():

@@ -52,6 +52,19 @@ def test_n_step_returns_stop_at_the_first_done():
     torch.testing.assert_close(batch.next_obs["policy"][:, 0], torch.tensor([3.0, 101.0, 105.0]))
 
 
+def test_n_step_windows_wrap_the_ring_and_a_timeout_bootstraps_from_its_own_step():
+    buffer = _buffer(capacity=5, n_step=3)
+    for t in range(7):  # the ring holds steps 2..6; steps 5 and 6 are in slots 0 and 1
+        _add(buffer, t, truncated=(t == 4, False))  # env 0 times out at step 4
+    batch = buffer.gather(torch.tensor([3, 3]), torch.tensor([0, 1]))
+    # env 0 from step 3: R = 4 + γ·5, then the timeout: bootstrap from s_4 itself with γ².
+    # env 1 from step 3, across the ring's end: R = 4 + γ·5 + γ²·6 = 8, bootstrap from s_6 with γ³.
+    torch.testing.assert_close(batch.rewards, torch.tensor([6.5, 8.0]))
+    torch.testing.assert_close(batch.bootstrap, torch.tensor([1.0, 1.0]))
+    torch.testing.assert_close(batch.discount, torch.tensor([GAMMA**2, GAMMA**3]))
+    torch.testing.assert_close(batch.next_obs["policy"][:, 0], torch.tensor([4.0, 106.0]))
+
+
 def test_terminations_zero_the_bootstrap_and_timeouts_do_not():
     buffer = _buffer(capacity=4)
     for t in range(3):
