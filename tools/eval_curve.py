@@ -47,6 +47,15 @@ def bar_from(args: argparse.Namespace) -> Bar:
     return Bar(args.bar_lin, args.bar_yaw, args.bar_falls)
 
 
+def run_dir_arg(text: str) -> Path:
+    """An argparse type: a training run's directory (it holds config.json and metrics.csv)."""
+    path = Path(text)
+    missing = [name for name in ("config.json", "metrics.csv") if not (path / name).is_file()]
+    if missing:
+        raise argparse.ArgumentTypeError(f"{path} is not a run directory (no {', '.join(missing)})")
+    return path
+
+
 def minutes_by_iteration(run_dir: Path) -> dict[int, float]:
     # Perf/steps_per_s: every algorithm logs it, every iteration
     return {it: wall / 60 for it, wall, _ in read_metrics(run_dir)["Perf/steps_per_s"]}
@@ -109,7 +118,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("run_dir", type=run_dir_arg)
     parser.add_argument(
         "--every", type=int, default=1, help="evaluate every K-th checkpoint (and the last), then refine"
     )

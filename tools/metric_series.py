@@ -9,7 +9,8 @@ with `--at-least X`, also when the value first reached X.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+
+from eval_curve import run_dir_arg
 
 from locomotion.train.logger import read_metrics
 
@@ -18,7 +19,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("run_dir", type=run_dir_arg)
     parser.add_argument("tag")
     parser.add_argument("--every-s", type=float, default=60.0, help="seconds of training between rows")
     parser.add_argument("--at-least", type=float, help="report when the value first reached this")

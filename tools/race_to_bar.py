@@ -23,7 +23,24 @@ from typing import Any
 
 from eval_curve import add_bar_options, bar_from, eval_curve, first_met
 
+from locomotion.cli.train import ALGORITHMS
+from locomotion.config import load_task
+from locomotion.errors import UserInputError
 from locomotion.train.logger import read_metrics
+
+
+def algo_minutes(text: str) -> tuple[str, str]:
+    """An argparse type: ALGO:MINUTES, checked before any run trains."""
+    algo, _, minutes = text.partition(":")
+    if algo not in ALGORITHMS:
+        raise argparse.ArgumentTypeError(f"{text!r}: the algorithm must be one of {', '.join(ALGORITHMS)}")
+    try:
+        ok = float(minutes) > 0
+    except ValueError:
+        ok = False
+    if not ok:
+        raise argparse.ArgumentTypeError(f"{text!r}: give ALGO:MINUTES with MINUTES > 0, e.g. td3:5")
+    return algo, minutes
 
 
 def second_half_median(series: list[tuple[int, float, float]]) -> int | None:
@@ -52,7 +69,7 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("task")
-    parser.add_argument("runs", nargs="+", metavar="ALGO:MINUTES")
+    parser.add_argument("runs", nargs="+", type=algo_minutes, metavar="ALGO:MINUTES")
     parser.add_argument("--out", type=Path, required=True, help="a run directory per algorithm goes here")
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument(
@@ -61,10 +78,15 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="passed to train")
     add_bar_options(parser)
     args = parser.parse_args()
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out {args.out} is a file, not a directory")
+    try:  # a bad task or --set fails now, not after the first run has trained
+        load_task(args.task, tuple(args.set))
+    except UserInputError as e:
+        parser.error(str(e))
 
     table = []
-    for run in args.runs:
-        algo, minutes = run.split(":")
+    for algo, minutes in args.runs:
         run_dir = args.out / algo
         run_dir.mkdir(parents=True, exist_ok=True)
         command = [sys.executable, "-m", "locomotion", "train", args.task, "--algo", algo]
