@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from locomotion.config import load_task
+from locomotion.env.managers import check_terms
 from locomotion.errors import UserInputError
 from locomotion.evaluate import eval_env, evaluate, save_terrain_matrix, terrain_matrix
 from locomotion.plots import save_curves, save_heatmaps
@@ -67,7 +68,7 @@ def parse_vary(text: str) -> tuple[str, tuple[str, ...]]:
 def run_ablation(ablation: Ablation) -> Path:
     """Train and evaluate what is not done yet, then write the report; returns report.md."""
     for value in ablation.values:  # a bad key or value fails before any training
-        load_task(ablation.task, (ablation.label(value),))
+        check_terms(load_task(ablation.task, (ablation.label(value),)))
     for value in ablation.values:
         for seed in range(ablation.seeds):
             run_dir = ablation.run_dir(value, seed)

@@ -32,6 +32,9 @@ def export_metadata(meta: dict) -> dict[str, str]:
     }
 
 
+EXPORTED = ("policy.onnx", "policy.pt")  # the files `export` writes
+
+
 def export(checkpoint_path: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
     """Write `policy.onnx` and `policy.pt` into `out_dir` (default: beside the checkpoint)."""
     checkpoint = load_checkpoint(checkpoint_path)
@@ -42,7 +45,7 @@ def export(checkpoint_path: Path, out_dir: Path | None = None) -> tuple[Path, Pa
     actor = build_actor(checkpoint, obs, num_actions=len(meta["joint_names"]))
     metadata = export_metadata(meta)
 
-    onnx_path = out_dir / "policy.onnx"
+    onnx_path = out_dir / EXPORTED[0]
     onnx_model = actor.as_onnx(verbose=False).eval()
     torch.onnx.export(
         onnx_model,
@@ -59,7 +62,7 @@ def export(checkpoint_path: Path, out_dir: Path | None = None) -> tuple[Path, Pa
         model.metadata_props.add(key=key, value=value)
     onnx.save(model, str(onnx_path))
 
-    jit_path = out_dir / "policy.pt"
+    jit_path = out_dir / EXPORTED[1]
     scripted = torch.jit.script(actor.as_jit().eval())
     torch.jit.save(scripted, str(jit_path), _extra_files={"metadata.json": json.dumps(metadata)})
     return onnx_path, jit_path

@@ -106,13 +106,17 @@ class Rollout:
     @classmethod
     def load(cls, path: Path) -> Rollout:
         """Read a rollout file; anything else (a missing, corrupt or foreign file) is one clear error."""
+        if Path(path).is_dir():
+            raise UserInputError(f"{path} is a directory; give a rollout file (.npz)")
         if not Path(path).is_file():
             raise UserInputError(f"Rollout file not found: {path}")
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:  # truncated or damaged
-            raise UserInputError(f"{path} is not a readable rollout file: {e}") from None
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error):  # damaged, or pickles
+            raise UserInputError(
+                f"{path} is not a readable rollout file (corrupt, or not an .npz of plain arrays)"
+            ) from None
         if arrays.get("format", np.array("")).item() != FORMAT:
             raise UserInputError(f"{path} is not a locomotion rollout (no format={FORMAT!r})")
         if arrays["version"].item() != VERSION:

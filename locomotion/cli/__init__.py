@@ -37,6 +37,11 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"locomotion {args.command}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as e:  # a file or folder that cannot be written or read: one line, not a traceback
+        if args.debug:
+            raise
+        print(f"locomotion {args.command}: error: {e}", file=sys.stderr)
+        return 1
     except LearnerDiverged as e:
         print(f"locomotion {args.command}: stopped: {e}", file=sys.stderr)
         return 1

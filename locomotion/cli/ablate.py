@@ -6,7 +6,14 @@ import argparse
 from pathlib import Path
 
 from locomotion.ablate import Ablation, parse_vary, run_ablation
-from locomotion.cli.common import add_env_options, device_and_envs, formatter, positive, positive_float
+from locomotion.cli.common import (
+    add_env_options,
+    check_output_dir,
+    device_and_envs,
+    formatter,
+    positive,
+    positive_float,
+)
 from locomotion.config import load_task
 
 DEFAULT_ITERATIONS = 500
@@ -38,6 +45,8 @@ def run(args: argparse.Namespace) -> None:
     key, values = parse_vary(args.vary)
     task = load_task(args.task)
     device, num_envs = device_and_envs(args)
+    out = args.out or Path("ablations") / task.name / key
+    check_output_dir(out)
     ablation = Ablation(
         task=args.task,
         key=key,
@@ -45,7 +54,7 @@ def run(args: argparse.Namespace) -> None:
         seeds=args.seeds,
         iterations=None if args.minutes else (args.iterations or DEFAULT_ITERATIONS),
         minutes=args.minutes,
-        out=args.out or Path("ablations") / task.name / key,
+        out=out,
         device=device,
         num_envs=num_envs,
     )

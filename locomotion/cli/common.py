@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from locomotion.errors import UserInputError
 from locomotion.sim.device import resolve_device
 
 CPU_NUM_ENVS = 64
@@ -28,7 +30,7 @@ def formatter() -> type[argparse.HelpFormatter]:
 
 def add_env_options(parser: argparse.ArgumentParser, num_envs_help: str) -> None:
     parser.add_argument("--device", default=None, help="cuda, cuda:N or cpu (default: cuda when present)")
-    parser.add_argument("--num-envs", type=int, default=None, help=num_envs_help)
+    parser.add_argument("--num-envs", type=positive, default=None, help=num_envs_help)
 
 
 def add_overrides(parser: argparse.ArgumentParser) -> None:
@@ -54,6 +56,38 @@ def positive_float(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
     return value
+
+
+def port(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be in 0..65535, got {value}")
+    return value
+
+
+def check_output_file(path: Path, suffix: str) -> None:
+    """Fail before any work, not after it, when `path` cannot be written as a `suffix` file."""
+    if path.is_dir():
+        raise UserInputError(f"{path} is a directory; give a file name ending in {suffix}")
+    if path.suffix != suffix:
+        raise UserInputError(f"{path}: the file name must end in {suffix}")
+    _check_parent_dirs(path)
+
+
+def check_output_dir(path: Path) -> None:
+    """Fail before any work when `path` exists and is not a directory, or cannot be made one."""
+    if path.exists() and not path.is_dir():
+        raise UserInputError(f"{path} is a file, not a directory")
+    _check_parent_dirs(path)
+
+
+def _check_parent_dirs(path: Path) -> None:
+    # the nearest existing ancestor must be a directory: missing ones are made when writing
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise UserInputError(f"{path}: {ancestor} is a file, not a directory")
 
 
 def device_and_envs(

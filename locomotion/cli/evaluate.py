@@ -6,7 +6,13 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from locomotion.cli.common import add_env_options, add_overrides, formatter
+from locomotion.cli.common import (
+    add_env_options,
+    add_overrides,
+    check_output_dir,
+    check_output_file,
+    formatter,
+)
 from locomotion.config import load_task
 from locomotion.evaluate import (
     eval_env,
@@ -51,15 +57,18 @@ def run(args: argparse.Namespace) -> None:
     load_checkpoint(checkpoint)
     device = resolve_device(args.device)
     if args.terrain_matrix:
-        rows = terrain_matrix(task, checkpoint, args.num_envs, device)
         out = args.out or Path(f"eval-{task.name}-terrain")
+        check_output_dir(out)
+        rows = terrain_matrix(task, checkpoint, args.num_envs, device)
         for path in save_terrain_matrix(rows, out, f"{task.name}: success"):
             print(f"wrote {path}")
         success = sum(r["success_rate"] for r in rows) / len(rows)
         print(f"terrain matrix {task.name}: mean success {success:.2f} over {len(rows)} cells")
         return
+    out = args.json or Path(f"eval-{task.name}.json")
+    check_output_file(out, ".json")
     report = evaluate(eval_env(task, args.num_envs, device), checkpoint)
     print(format_report(report))
-    out = args.json or Path(f"eval-{task.name}.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json_text(dataclasses.asdict(report)))
     print(f"wrote {out}")

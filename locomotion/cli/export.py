@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from locomotion.cli.common import formatter
-from locomotion.export import export
+from locomotion.cli.common import check_output_dir, formatter
+from locomotion.errors import UserInputError
+from locomotion.export import EXPORTED, export
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -19,6 +20,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    onnx_path, jit_path = export(args.checkpoint, args.out)
+    out = args.out or args.checkpoint.parent
+    check_output_dir(out)
+    for name in EXPORTED:
+        if (out / name).resolve() == args.checkpoint.resolve():
+            raise UserInputError(
+                f"export would overwrite its checkpoint {args.checkpoint}; give another --out"
+            )
+    onnx_path, jit_path = export(args.checkpoint, out)
     print(f"wrote {onnx_path}")
     print(f"wrote {jit_path}")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from locomotion.cli.common import add_env_options, device_and_envs, formatter, positive
+from locomotion.cli.common import add_env_options, check_output_file, device_and_envs, formatter, positive
 from locomotion.cli.replay import add_server_options
 from locomotion.config import load_task
 from locomotion.evaluate import play
@@ -32,6 +32,8 @@ def run(args: argparse.Namespace) -> None:
     task = load_task(args.task)
     checkpoint = args.checkpoint or bundled_policy(task.name)
     load_checkpoint(checkpoint)  # a missing or bad file fails now, before the env is built
+    if args.record:
+        check_output_file(args.record, ".npz")
     if args.viewer:
         from locomotion.viewer.env_source import watch  # viser loads only when it serves
 

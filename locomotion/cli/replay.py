@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from locomotion.cli.common import formatter
+from locomotion.cli.common import check_output_file, formatter, port
 from locomotion.rollout import Rollout
 
 DEFAULT_HOST = "127.0.0.1"  # this machine only, unless --host says otherwise
@@ -30,11 +30,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def add_server_options(parser: argparse.ArgumentParser) -> None:
     """--port and --host of the browser viewers (here and in `play --viewer`)."""
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="port to serve the viewer on")
+    parser.add_argument("--port", type=port, default=DEFAULT_PORT, help="port to serve the viewer on")
     parser.add_argument("--host", default=DEFAULT_HOST, help="address to serve on (0.0.0.0: every interface)")
 
 
 def run(args: argparse.Namespace) -> None:
+    if args.html:
+        check_output_file(args.html, ".html")
     rollouts = [Rollout.load(path) for path in args.files]  # a bad file fails before anything starts
     labels = file_labels(args.files)
     # viser and trimesh take about a second to import: only the commands that serve pay for them.

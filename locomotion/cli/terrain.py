@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from locomotion.cli.common import add_overrides, formatter
+from locomotion.cli.common import add_overrides, check_output_file, formatter
 from locomotion.config import load_task
 from locomotion.errors import UserInputError
 from locomotion.terrain.grid import generate
@@ -26,6 +26,7 @@ def run(args: argparse.Namespace) -> None:
     task = load_task(args.task, tuple(args.overrides))
     if task.terrain.kind != "grid":
         raise UserInputError(f"Task {task.name!r} is on flat ground (terrain.kind = {task.terrain.kind!r})")
+    check_output_file(args.png, ".png")
     terrain = generate(task.terrain)
     save_preview(terrain, args.png, f"{task.name}: {terrain.num_levels} levels x {terrain.num_cols} columns")
     print(f"wrote {args.png}")

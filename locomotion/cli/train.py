@@ -16,12 +16,14 @@ from locomotion.algos import ALGORITHMS as OFF_POLICY
 from locomotion.cli.common import (
     add_env_options,
     add_overrides,
+    check_output_dir,
     device_and_envs,
     formatter,
     positive,
     positive_float,
 )
 from locomotion.config import load_task, read_config
+from locomotion.env.managers import check_terms
 from locomotion.errors import UserInputError
 from locomotion.train.distributed import rank_device, ranks
 from locomotion.train.runner import TrainRequest, train
@@ -75,11 +77,15 @@ def run(args: argparse.Namespace) -> None:
         if args.task is None:
             raise UserInputError("Give a TASK to train, or --resume RUN_DIR")
         task = load_task(args.task, tuple(args.overrides))
+        check_terms(task)  # before the run dir is made
         device, num_envs = device_and_envs(args)
         device = rank_device(device)
         run_dir = args.run_dir or _default_run_dir(task.name)
+        check_output_dir(run_dir)
         if (run_dir / "config.json").exists():
             raise UserInputError(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
+        if any(run_dir.glob("model_*.pt")):
+            raise UserInputError(f"{run_dir} already holds checkpoints (model_*.pt); give another --run-dir")
         if ranks().is_main:  # the other ranks of a torchrun write nothing
             run_dir.mkdir(parents=True, exist_ok=True)
         algo = args.algo or "ppo"
@@ -140,7 +146,10 @@ def _resume_request(args: argparse.Namespace) -> TrainRequest:
     task = read_config(run_dir / "config.json")
     if args.task is not None and args.task != task.name:
         raise UserInputError(f"--resume {run_dir} is a {task.name!r} run, not {args.task!r}")
-    info = json.loads((run_dir / "run.json").read_text())
+    try:
+        info = json.loads((run_dir / "run.json").read_text())
+    except (OSError, ValueError) as e:
+        raise UserInputError(f"--resume {run_dir}: cannot read its run.json ({e})") from None
     algo = info.get("algo", "ppo")
     if args.algo is not None and args.algo != algo:
         raise UserInputError(f"--resume {run_dir} is a {algo} run, not {args.algo}")

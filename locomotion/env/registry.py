@@ -33,12 +33,16 @@ class Registry:
     def names(self) -> list[str]:
         return sorted(self._terms)
 
-    def build(self, name: str, params: Mapping[str, Any], env: Any, where: str) -> TermFn:
-        """The term `name` bound to its checked `params`, ready to call as `term(env)`."""
+    def check(self, name: str, params: Mapping[str, Any], where: str) -> tuple[Callable, dict[str, Any]]:
+        """The term `name` and its checked, converted `params` (no env needed)."""
         if name not in self._terms:
             raise unknown_name(f"{self.kind} term", name, self._terms)
         term = self._terms[name]
-        kwargs = check_params(term, params, where)
+        return term, check_params(term, params, where)
+
+    def build(self, name: str, params: Mapping[str, Any], env: Any, where: str) -> TermFn:
+        """The term `name` bound to its checked `params`, ready to call as `term(env)`."""
+        term, kwargs = self.check(name, params, where)
         if isinstance(term, type):  # a stateful term: its instances hold the state and are called
             return cast(TermFn, term(env, **kwargs))
         return lambda env: term(env, **kwargs)

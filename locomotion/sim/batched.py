@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import warp as wp
 
+from locomotion.errors import UserInputError
 from locomotion.sim.device import resolve_device
 from locomotion.sim.kernels import set_state
 from locomotion.sim.scene import Scene
@@ -71,7 +72,10 @@ class BatchedSim:
         graph: bool = True,
     ):
         if num_worlds < 1 or decimation < 1:
-            raise ValueError(f"num_worlds and decimation must be >= 1, got {num_worlds}, {decimation}")
+            raise UserInputError(
+                "the number of worlds (--num-envs) and sim.decimation must be >= 1, "
+                f"got {num_worlds}, {decimation}"
+            )
         self.scene = scene
         self.num_worlds = num_worlds
         self.decimation = decimation

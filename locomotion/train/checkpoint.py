@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -40,16 +41,29 @@ def _umask() -> int:
 def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, Any]:
     """Load a checkpoint safely; a missing, corrupt or foreign file is one clear error."""
     path = Path(path)
+    if path.is_dir():
+        raise UserInputError(f"{path} is a directory; give a checkpoint file (model_<iteration>.pt)")
     if not path.is_file():
         raise UserInputError(f"Checkpoint not found: {path}")
+    if _is_torchscript(path):
+        raise UserInputError(f"{path} is an exported TorchScript policy, not a training checkpoint")
     try:
         checkpoint = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as e:  # unpickling errors come in many types; all mean the same to the user
-        first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise UserInputError(f"Cannot read checkpoint {path}: {first_line}") from None
+    except Exception:  # unpickling errors come in many types, and torch's texts suggest unsafe loading
+        raise UserInputError(
+            f"{path} is not a readable checkpoint (corrupt, empty, or not written by torch.save)"
+        ) from None
     if not isinstance(checkpoint, dict) or "actor_state_dict" not in checkpoint or "meta" not in checkpoint:
         raise UserInputError(f"{path} is not a locomotion checkpoint (no actor_state_dict or meta)")
     return checkpoint
+
+
+def _is_torchscript(path: Path) -> bool:
+    """torch.jit.save writes a zip archive holding `<name>/code/`; torch.save's has no code."""
+    if not zipfile.is_zipfile(path):
+        return False
+    with zipfile.ZipFile(path) as archive:
+        return any("/code/" in name for name in archive.namelist())
 
 
 def latest_checkpoint(run_dir: Path) -> Path:

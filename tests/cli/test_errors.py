@@ -57,6 +57,13 @@ CASES = [
         "--device cuda was asked for, but no CUDA device is available",
     ),
     ("resume without a run", ["train", "--resume", "no/such/run"], "not a run directory"),
+    ("zero envs", ["train", "go1-flat", "--num-envs", "0"], "argument --num-envs: must be >= 1, got 0"),
+    ("port out of range", ["replay", "a.npz", "--port", "70000"], "must be in 0..65535, got 70000"),
+    (
+        "record without .npz",
+        ["play", "go1-flat", "--record", "gait.txt", "--device", "cpu"],
+        "gait.txt: the file name must end in .npz",
+    ),
 ]
 
 
@@ -70,7 +77,7 @@ def test_bad_input_is_one_line(case, argv, message):
 def test_corrupt_and_foreign_checkpoints(tmp_path):
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a zip file at all")
-    assert_one_line_error(run_cli("export", corrupt), "export", "Cannot read checkpoint")
+    assert_one_line_error(run_cli("export", corrupt), "export", "is not a readable checkpoint")
     foreign = tmp_path / "foreign.pt"
     torch.save({"weights": torch.zeros(3)}, foreign)
     assert_one_line_error(run_cli("export", foreign), "export", "is not a locomotion checkpoint")
@@ -85,8 +92,63 @@ def test_a_pickle_that_runs_code_is_refused(tmp_path):
             return (open, (str(marker), "w"))
 
     torch.save({"actor_state_dict": Payload(), "meta": {}}, evil)
-    assert_one_line_error(run_cli("export", evil), "export", "Cannot read checkpoint")
+    assert_one_line_error(run_cli("export", evil), "export", "is not a readable checkpoint")
     assert not marker.exists()
+
+
+def test_an_exported_torchscript_policy_is_not_taken_for_a_checkpoint(tmp_path):
+    exported = tmp_path / "policy.pt"
+    torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), exported)
+    result = run_cli("play", "go1-flat", "--checkpoint", exported, "--device", "cpu")
+    assert_one_line_error(result, "play", "is an exported TorchScript policy, not a training checkpoint")
+
+
+def test_outputs_that_cannot_be_written_fail_before_any_work(tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    result = run_cli("terrain", "go1-rough", "--png", a_file / "t.png")
+    assert_one_line_error(result, "terrain", "a_file is a file, not a directory")
+    result = run_cli("eval", "go1-flat", "--json", tmp_path, "--device", "cpu")
+    assert_one_line_error(result, "eval", "is a directory; give a file name ending in .json")
+    result = run_cli("train", "go1-flat", "--run-dir", a_file, "--device", "cpu")
+    assert_one_line_error(result, "train", "a_file is a file, not a directory")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+def test_a_bad_term_parameter_fails_before_a_run_dir_is_made(tmp_path):
+    bad = "rewards.feet_air_time.threshold"
+    message = f"{bad}: expected a number, got 'abc'"
+    result = run_cli(
+        "train", "go1-flat", "--set", f"{bad}=abc", "--run-dir", tmp_path / "run", "--device", "cpu"
+    )
+    assert_one_line_error(result, "train", message)
+    result = run_cli(
+        "ablate", "go1-flat", "--vary", f"{bad}=0.5,abc", "--out", tmp_path / "ab", "--device", "cpu"
+    )
+    assert_one_line_error(result, "ablate", message)  # before the 0.5 variant trains
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_checkpoints_are_never_overwritten(trained_run, tmp_path):
+    named_like_an_export = tmp_path / "policy.pt"
+    named_like_an_export.write_bytes((trained_run / "model_1.pt").read_bytes())
+    result = run_cli("export", named_like_an_export)
+    assert_one_line_error(result, "export", "export would overwrite its checkpoint")
+    assert named_like_an_export.read_bytes() == (trained_run / "model_1.pt").read_bytes()
+
+    holds_checkpoints = tmp_path / "old"
+    holds_checkpoints.mkdir()
+    (holds_checkpoints / "model_0.pt").write_bytes(b"someone's weights")
+    result = run_cli("train", "go1-flat", "--run-dir", holds_checkpoints, "--device", "cpu")
+    assert_one_line_error(result, "train", "already holds checkpoints (model_*.pt)")
+    assert (holds_checkpoints / "model_0.pt").read_bytes() == b"someone's weights"
+
+
+def test_resuming_a_run_with_a_broken_run_json_is_one_line(trained_run, tmp_path):
+    (tmp_path / "config.json").write_bytes((trained_run / "config.json").read_bytes())
+    (tmp_path / "run.json").write_text("{not json")
+    result = run_cli("train", "--resume", tmp_path, "--device", "cpu")
+    assert_one_line_error(result, "train", "cannot read its run.json")
 
 
 def test_a_checkpoint_from_another_robot_does_not_load(trained_run):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from locomotion.errors import UserInputError
 from locomotion.sim.batched import BatchedSim
 
 NUM_WORLDS = 4
@@ -123,5 +124,7 @@ def test_faults_flag_non_finite_worlds(go1_scene, device):
 
 
 def test_invalid_sizes_are_rejected(go1_scene):
-    with pytest.raises(ValueError, match="num_worlds"):
+    with pytest.raises(
+        UserInputError, match=r"worlds \(--num-envs\) and sim.decimation must be >= 1, got 0, 4"
+    ):
         BatchedSim(go1_scene, 0, device="cpu")
