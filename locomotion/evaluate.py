@@ -110,6 +110,10 @@ class EvalReport:
 def eval_env(task: TaskConfig, num_envs: int | None, device: str | None) -> LocomotionEnv:
     """The env of `eval`: fixed seed, no randomization, episodes as long as the evaluation."""
     spec = task.eval
+    if num_envs is not None and num_envs < len(spec.commands):
+        raise UserInputError(
+            f"--num-envs {num_envs} is fewer than the {len(spec.commands)} eval commands of {task.name!r}"
+        )
     cfg = for_play(dataclasses.replace(task, episode_length_s=spec.duration_s + task.policy_dt))
     return LocomotionEnv(
         cfg, num_envs or len(spec.commands) * spec.envs_per_command, device=device, seed=spec.seed

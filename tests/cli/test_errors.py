@@ -58,6 +58,11 @@ CASES = [
     ),
     ("resume without a run", ["train", "--resume", "no/such/run"], "not a run directory"),
     ("zero envs", ["train", "go1-flat", "--num-envs", "0"], "argument --num-envs: must be >= 1, got 0"),
+    (
+        "fewer eval envs than commands",
+        ["eval", "go1-flat", "--num-envs", "2", "--device", "cpu"],
+        "--num-envs 2 is fewer than the",
+    ),
     ("port out of range", ["replay", "a.npz", "--port", "70000"], "must be in 0..65535, got 70000"),
     (
         "record without .npz",
