@@ -51,7 +51,8 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, An
         checkpoint = torch.load(path, map_location=map_location, weights_only=True)
     except Exception:  # unpickling errors come in many types, and torch's texts suggest unsafe loading
         raise UserInputError(
-            f"{path} is not a readable checkpoint (corrupt, empty, or not written by torch.save)"
+            f"{path} is not a readable checkpoint (corrupt, empty, or holding objects other than "
+            "tensors and plain data, which are never unpickled)"
         ) from None
     if not isinstance(checkpoint, dict) or "actor_state_dict" not in checkpoint or "meta" not in checkpoint:
         raise UserInputError(f"{path} is not a locomotion checkpoint (no actor_state_dict or meta)")
