@@ -15,6 +15,7 @@ import onnx
 import torch
 from tensordict import TensorDict
 
+from locomotion.errors import UserInputError
 from locomotion.policy import build_actor
 from locomotion.train.checkpoint import load_checkpoint
 
@@ -40,6 +41,11 @@ def export(checkpoint_path: Path, out_dir: Path | None = None) -> tuple[Path, Pa
     checkpoint = load_checkpoint(checkpoint_path)
     meta = checkpoint["meta"]
     out_dir = out_dir or checkpoint_path.parent
+    for name in EXPORTED:
+        if (out_dir / name).resolve() == checkpoint_path.resolve():
+            raise UserInputError(
+                f"export would overwrite its checkpoint {checkpoint_path}; give another --out"
+            )
     out_dir.mkdir(parents=True, exist_ok=True)
     obs = _dummy_obs(meta)
     actor = build_actor(checkpoint, obs, num_actions=len(meta["joint_names"]))

@@ -6,8 +6,7 @@ import argparse
 from pathlib import Path
 
 from locomotion.cli.common import check_output_dir, formatter
-from locomotion.errors import UserInputError
-from locomotion.export import EXPORTED, export
+from locomotion.export import export
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -20,13 +19,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    out = args.out or args.checkpoint.parent
-    check_output_dir(out)
-    for name in EXPORTED:
-        if (out / name).resolve() == args.checkpoint.resolve():
-            raise UserInputError(
-                f"export would overwrite its checkpoint {args.checkpoint}; give another --out"
-            )
-    onnx_path, jit_path = export(args.checkpoint, out)
+    if args.out is not None:
+        check_output_dir(args.out)
+    onnx_path, jit_path = export(args.checkpoint, args.out)
     print(f"wrote {onnx_path}")
     print(f"wrote {jit_path}")

@@ -125,9 +125,8 @@ class LocomotionEnv:
         self.sim.step()
         self.episode_length += 1
 
-        faults = (
-            self.sim.faults()
-        )  # NaN or overflowed worlds: reset below and counted; they end as timeouts with 0 reward
+        # NaN or overflowed worlds: reset below and counted; they end as timeouts with 0 reward
+        faults = self.sim.faults()
         self.state.update()
         self.terminated = self.terminations.compute(self) & ~faults
         truncated = (self.episode_length >= self.max_episode_steps) | faults

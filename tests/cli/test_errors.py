@@ -117,6 +117,12 @@ def test_outputs_that_cannot_be_written_fail_before_any_work(tmp_path):
     assert_one_line_error(result, "eval", "is a directory; give a file name ending in .json")
     result = run_cli("train", "go1-flat", "--run-dir", a_file, "--device", "cpu")
     assert_one_line_error(result, "train", "a_file is a file, not a directory")
+    result = run_cli("export", "model_1.pt", "--out", a_file)
+    assert_one_line_error(result, "export", "a_file is a file, not a directory")
+    result = run_cli("ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--out", a_file, "--device", "cpu")
+    assert_one_line_error(result, "ablate", "a_file is a file, not a directory")
+    result = run_cli("replay", "gait.npz", "--html", tmp_path)
+    assert_one_line_error(result, "replay", "is a directory; give a file name ending in .html")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
 
 
