@@ -162,7 +162,11 @@ class OffPolicyRunner:
         self.current_learning_iteration = checkpoint["iter"] + 1
 
     def save(self, iteration: int) -> None:
-        checkpoint = self.algo.state_dict() | {"iter": iteration, "meta": self.meta}
+        checkpoint = self.algo.state_dict() | {
+            "iter": iteration,
+            "meta": self.meta,
+            "curricula": self.env.curriculum_state(),
+        }
         save_atomic(checkpoint, self.run_dir / f"model_{iteration}.pt")
 
     def learn(self, iterations: int, init_at_random_ep_len: bool = False) -> None:

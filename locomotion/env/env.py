@@ -106,6 +106,20 @@ class LocomotionEnv:
             return np.zeros((0, 0), np.float32), np.zeros(0, np.float32)
         return terrain.heights, np.array([*terrain.origin, terrain.resolution], np.float32)
 
+    def curriculum_state(self) -> dict[str, torch.Tensor]:
+        """What the curricula reached, for checkpoints: the command ranges and the terrain levels."""
+        state = {"command_ranges": self.commands.ranges.clone()}
+        if self.terrain_curriculum is not None:
+            state["terrain_levels"] = self.terrain_curriculum.level.clone()
+        return state
+
+    def load_curriculum_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Continue the curricula of a checkpoint, then respawn every robot on its tile."""
+        self.commands.ranges.copy_(state["command_ranges"])
+        if self.terrain_curriculum is not None:
+            self.terrain_curriculum.restore(state["terrain_levels"])
+        self.reset()
+
     def reset(self, mask: torch.Tensor | None = None) -> TensorDict:
         """Start new episodes in the envs of `mask` (all by default); returns the observations."""
         mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device) if mask is None else mask

@@ -63,6 +63,14 @@ class TerrainCurriculum:
             new = random_level  # spread uniformly over the levels
         self.level = torch.where(mask, new, self.level)
 
+    def restore(self, levels: torch.Tensor) -> None:
+        """Continue from saved levels. With another number of envs, each env draws one of the saved
+        levels, so the distribution over levels carries over."""
+        levels = levels.to(self.level.device)
+        if len(levels) != len(self.level):
+            levels = levels[self._random_levels(len(self.level), len(levels))]
+        self.level = levels
+
     def pin(self, level: torch.Tensor, column: torch.Tensor) -> None:
         """Fix every env's tile (for evaluation); levels no longer move."""
         self.level, self.column, self.pinned = level, column, True

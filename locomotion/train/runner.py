@@ -106,8 +106,13 @@ class Runner(OnPolicyRunner):
 
     def save(self, path: str, infos: dict | None = None) -> None:
         """Checkpoint after iteration `current_learning_iteration`: models, optimizer (with the
-        adaptive learning rate), observation normalizers and the meta that describes them."""
-        checkpoint = self.alg.save() | {"iter": self.current_learning_iteration, "meta": self.meta}
+        adaptive learning rate), observation normalizers, the curricula (rank 0's) and the meta
+        that describes them."""
+        checkpoint = self.alg.save() | {
+            "iter": self.current_learning_iteration,
+            "meta": self.meta,
+            "curricula": self.env.env.curriculum_state(),
+        }
         save_atomic(checkpoint, Path(path))
 
     def restore(self, checkpoint: dict[str, Any], path: Path) -> None:
@@ -144,6 +149,10 @@ def train(request: TrainRequest) -> Path | None:
         path = latest_checkpoint(run_dir)
         checkpoint = load_checkpoint(path, map_location=env.device)
         runner.restore(checkpoint, path)
+        if "curricula" in checkpoint:
+            env.load_curriculum_state(checkpoint["curricula"])
+        elif where.is_main:  # written before checkpoints held them
+            print(f"{path.name} holds no curriculum state: the curricula start over")
         if where.is_main:
             truncate_metrics(run_dir, checkpoint["iter"])
             print(f"Resuming {run_dir} from {path.name}: iteration {runner.current_learning_iteration}")

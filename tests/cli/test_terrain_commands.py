@@ -1,15 +1,21 @@
-"""terrain --png, eval --terrain-matrix and ablate, run as a user runs them, on a tiny terrain."""
+"""terrain --png, eval --terrain-matrix, ablate and resumed curricula, run as a user runs them, on a
+tiny terrain."""
 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
+import torch
 
 from locomotion.ablate import parse_vary
+from locomotion.config import load_task
+from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 from locomotion.paths import data_dir
+from locomotion.train.checkpoint import load_checkpoint
 from tests.conftest import run_cli
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -138,3 +144,28 @@ def test_ablate_rejects_an_unknown_key_before_training(tiny_task, tmp_path):
     )
     assert result.returncode == 2 and "Unknown key 'terrain.curiculum'" in result.stderr
     assert not (tmp_path / "a" / "runs").exists()
+
+
+def test_an_env_continues_saved_curricula_on_the_saved_tiles(tiny_task):
+    env = LocomotionEnv(load_task(tiny_task), 4, device="cpu")
+    levels, ranges = torch.tensor([1, 0, 1, 1]), env.commands.ranges * 0.5
+    env.load_curriculum_state({"command_ranges": ranges, "terrain_levels": levels})
+    curriculum = env.terrain_curriculum
+    assert torch.equal(curriculum.level, levels) and torch.equal(env.commands.ranges, ranges)
+    assert torch.equal(env.origins, curriculum.origins())  # every robot respawned on its tile
+    assert (env.state.base_pos[:, :2] - env.origins[:, :2]).norm(dim=1).max() < 1.0
+
+
+def test_a_resumed_run_continues_its_curricula(tiny_run, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(tiny_run, run_dir)
+    checkpoint = load_checkpoint(run_dir / "model_0.pt")
+    assert checkpoint["curricula"]["terrain_levels"].shape == (4,)
+    # go1-rough has no command curriculum, so ranges set here must come back unchanged
+    checkpoint["curricula"]["command_ranges"] = torch.tensor([[-0.3, 0.3], [-0.2, 0.2], [-0.1, 0.1]])
+    torch.save(checkpoint, run_dir / "model_0.pt")
+    result = run_cli("train", "--resume", run_dir, "--iterations", "1", "--device", "cpu")
+    assert result.returncode == 0, result.stderr
+    assert "curricula start over" not in result.stdout
+    resumed = load_checkpoint(run_dir / "model_1.pt")["curricula"]
+    assert torch.equal(resumed["command_ranges"], checkpoint["curricula"]["command_ranges"])

@@ -55,6 +55,14 @@ def test_curriculum_starts_low():
     assert curriculum.level.max() <= 3
 
 
+def test_restored_levels_carry_over_to_another_number_of_envs():
+    terrain = generate(TerrainConfig(kind="grid", num_levels=10, num_cols=2))
+    curriculum = TerrainCurriculum(terrain, TerrainConfig(), 1000, "cpu", torch.Generator().manual_seed(0))
+    curriculum.restore(torch.tensor([3, 7, 7, 7]))  # saved by a run of 4 envs
+    shares = torch.bincount(curriculum.level, minlength=10) / 1000
+    assert shares[[3, 7]].sum() == 1 and 0.2 < shares[3] < 0.3
+
+
 def test_a_robot_spawned_on_any_tile_starts_above_the_ground():
     types = {name: 1.0 for name in TILE_TYPES}
     terrain = generate(TerrainConfig(kind="grid", num_levels=10, num_cols=len(types), proportions=types))
