@@ -17,8 +17,12 @@ def resolve_device(requested: str | None = None) -> str:
         return "cuda:0" if cuda_present else "cpu"
     if requested == "cpu":
         return "cpu"
-    if requested == "cuda" or requested.startswith("cuda:"):
-        if not cuda_present:
-            raise DeviceError(f"--device {requested} was asked for, but no CUDA device is available")
-        return "cuda:0" if requested == "cuda" else requested
-    raise UserInputError(f"Unknown device {requested!r}. Valid devices are: ['cuda', 'cuda:N', 'cpu']")
+    index = requested.removeprefix("cuda").removeprefix(":") if requested.startswith("cuda") else ""
+    if not (requested == "cuda" or index.isdigit()):
+        raise UserInputError(f"Unknown device {requested!r}. Valid devices are: ['cuda', 'cuda:N', 'cpu']")
+    if not cuda_present:
+        raise DeviceError(f"--device {requested} was asked for, but no CUDA device is available")
+    count = torch.cuda.device_count()
+    if int(index or 0) >= count:
+        raise DeviceError(f"--device {requested} was asked for, but there are only {count} CUDA devices")
+    return f"cuda:{int(index or 0)}"
