@@ -89,7 +89,8 @@ def play(
     task: TaskConfig, checkpoint: Path, num_envs: int, steps: int, device: str | None, record: Path | None
 ) -> dict[str, float]:
     env = LocomotionEnv(for_play(task), num_envs, device=device, seed=0)
-    metrics = TrackingMetrics(env, warmup_steps=round(1.0 / env.step_dt))
+    # errors count after a 1 s warm-up, or after half of a shorter run, so that some steps count
+    metrics = TrackingMetrics(env, warmup_steps=min(round(1.0 / env.step_dt), steps // 2))
     recorder = Recorder(env, str(checkpoint)) if record else None
     run_policy(env, checkpoint, steps, metrics, recorder)
     if record is not None and recorder is not None:

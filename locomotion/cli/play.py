@@ -21,7 +21,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("task", help="bundled task name or task .toml path")
     p.add_argument("--checkpoint", type=Path, help="model_<i>.pt (default: the task's bundled policy)")
     add_env_options(p, "robots (default: 16; 4 with --viewer on the CPU)")
-    p.add_argument("--steps", type=positive, default=500, help="policy steps to run (without --viewer)")
+    p.add_argument(
+        "--steps",
+        type=positive,
+        default=500,
+        help="policy steps to run (without --viewer); tracking errors count after 1 s, or half the steps",
+    )
     p.add_argument("--record", type=Path, metavar="FILE", help="write the rollout to FILE (.npz) for replay")
     p.add_argument("--viewer", action="store_true", help="watch in the browser until Ctrl-C")
     add_server_options(p)

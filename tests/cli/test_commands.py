@@ -53,6 +53,7 @@ def test_play_records_a_rollout(trained_run, tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert "lin-vel error" in result.stdout and "yaw-rate error" in result.stdout
+    assert "nan" not in result.stdout  # 20 steps is shorter than the 1 s warm-up: half of them count
     rollout = Rollout.load(out)
     assert rollout.qpos.shape == (20, 3, 19) and rollout.rewards.shape[:2] == (20, 3)
     assert rollout.policy_dt == 0.02 and rollout.task == "go1-flat"
