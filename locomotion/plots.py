@@ -30,13 +30,14 @@ def success_grid(rows: Sequence[dict]) -> tuple[list[str], list[int], np.ndarray
 def save_heatmaps(matrices: Mapping[str, Sequence[dict]], path: Path) -> None:
     """Success rate by type × level, one panel per entry of `matrices` (title -> matrix rows)."""
     plt = pyplot()
+    grids = [success_grid(rows) for rows in matrices.values()]
+    panel_width = 1.5 + 0.5 * max(len(levels) for _, levels, _ in grids)  # room for "0.00" per cell
     # shared y: only the first panel names the types, so the labels do not run into the panel beside
     fig, axes = plt.subplots(
-        1, len(matrices), figsize=(4.5 * len(matrices) + 1, 4), squeeze=False, sharey=True
+        1, len(matrices), figsize=(panel_width * len(matrices) + 1, 4), squeeze=False, sharey=True
     )
     image = None
-    for ax, (title, rows) in zip(axes[0], matrices.items(), strict=True):
-        types, levels, grid = success_grid(rows)
+    for ax, title, (types, levels, grid) in zip(axes[0], matrices, grids, strict=True):
         image = ax.imshow(grid, vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
         ax.set_xticks(range(len(levels)), [str(level) for level in levels])
         ax.set_yticks(range(len(types)), types)
