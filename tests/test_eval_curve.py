@@ -1,7 +1,11 @@
-"""tools/eval_curve.py: which checkpoints are evaluated to find the first that meets a bar."""
+"""tools/eval_curve.py: which checkpoints are evaluated to find the first that meets a bar; and
+tools/race_to_bar.py's checks of its arguments."""
 
+import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tools"))
 
@@ -33,3 +37,27 @@ def test_no_refinement_when_every_checkpoint_is_evaluated_or_none_meets():
 
 def test_the_last_checkpoint_is_always_evaluated():
     assert search(8, 3, first_meeting=None)[0] == [0, 3, 6, 7]
+
+
+TOOLS = Path(__file__).parents[1] / "tools"
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["go1-flat", "dqn:1"], "'dqn:1': the algorithm must be one of"),
+        (["go1-flat", "ppo:0"], "give ALGO:MINUTES with MINUTES > 0"),
+        (["go1-flat", "ppo:1", "--out", "{file}"], "is a file, not a directory"),
+        (["no-such-task", "ppo:1"], "no-such-task"),
+    ],
+)
+def test_race_to_bar_refuses_bad_input_before_training(argv, message, tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    argv = [arg.format(file=a_file) for arg in argv]
+    if "--out" not in argv:
+        argv += ["--out", str(tmp_path / "race")]
+    result = subprocess.run(
+        [sys.executable, str(TOOLS / "race_to_bar.py"), *argv], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 2 and message in result.stderr.strip().splitlines()[-1], result.stderr

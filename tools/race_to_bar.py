@@ -23,6 +23,7 @@ from typing import Any
 
 from eval_curve import add_bar_options, bar_from, eval_curve, first_met
 
+from locomotion.cli.common import check_output_dir
 from locomotion.cli.train import ALGORITHMS
 from locomotion.config import load_task
 from locomotion.errors import UserInputError
@@ -78,9 +79,8 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="passed to train")
     add_bar_options(parser)
     args = parser.parse_args()
-    if args.out.exists() and not args.out.is_dir():
-        parser.error(f"--out {args.out} is a file, not a directory")
-    try:  # a bad task or --set fails now, not after the first run has trained
+    try:  # a bad --out, task or --set fails now, not after the first run has trained
+        check_output_dir(args.out)
         load_task(args.task, tuple(args.set))
     except UserInputError as e:
         parser.error(str(e))

@@ -17,12 +17,13 @@ def resolve_device(requested: str | None = None) -> str:
         return "cuda:0" if cuda_present else "cpu"
     if requested == "cpu":
         return "cpu"
-    index = requested.removeprefix("cuda").removeprefix(":") if requested.startswith("cuda") else ""
-    if not (requested == "cuda" or index.isdigit()):
+    name = "cuda:0" if requested == "cuda" else requested
+    index = name.removeprefix("cuda:")
+    if not (name.startswith("cuda:") and index.isdigit()):
         raise UserInputError(f"Unknown device {requested!r}. Valid devices are: ['cuda', 'cuda:N', 'cpu']")
     if not cuda_present:
         raise DeviceError(f"--device {requested} was asked for, but no CUDA device is available")
     count = torch.cuda.device_count()
-    if int(index or 0) >= count:
+    if int(index) >= count:
         raise DeviceError(f"--device {requested} was asked for, but there are only {count} CUDA devices")
-    return f"cuda:{int(index or 0)}"
+    return f"cuda:{int(index)}"
