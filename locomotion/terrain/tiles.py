@@ -100,7 +100,11 @@ def obstacles(n, resolution, difficulty, rng):
 
 @register
 def stepping_stones(n, resolution, difficulty, rng):
-    """Square stones (1.5 m down to 0.5 m) separated by gaps (0.05 m up to 0.5 m) over 1 m deep pits."""
+    """Square stones (1.5 m down to 0.5 m) separated by gaps (0.05 m up to 0.5 m) over 1 m deep pits.
+
+    The heightfield's triangles slope a pit's walls over one sample, so a gap of k samples opens
+    (k + 1) · resolution wide at the surface.
+    """
     stone = 1.5 - 1.0 * difficulty
     gap = 0.05 + 0.45 * difficulty
     position = (np.arange(n) + 0.5) * resolution
