@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import NoReturn
 
 from locomotion.cli import ablate, bench, evaluate, export, listing, play, replay, terrain, train
 from locomotion.errors import DeviceError, UserInputError
@@ -16,10 +17,16 @@ EXIT_BAD_INPUT = 2
 COMMANDS = (listing, train, play, replay, evaluate, export, terrain, ablate, bench)
 
 
+class OneLineErrorParser(argparse.ArgumentParser):
+    """Bad arguments get the one-line error every other bad input gets, without the usage block.
+    The subcommands' parsers inherit this class."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="locomotion", description="Train legged robots to walk in MuJoCo Warp."
-    )
+    parser = OneLineErrorParser(prog="locomotion", description="Train legged robots to walk in MuJoCo Warp.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS:

@@ -16,7 +16,7 @@ def assert_one_line_error(result, command: str, message: str) -> None:
     assert result.returncode == 2, (result.stdout, result.stderr)
     errors = [line for line in result.stderr.splitlines() if line.startswith(f"locomotion {command}: error:")]
     assert len(errors) == 1 and message in errors[0], result.stderr
-    assert "Traceback" not in result.stderr
+    assert "Traceback" not in result.stderr and "usage:" not in result.stderr
 
 
 CASES = [
