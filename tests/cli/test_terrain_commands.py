@@ -156,16 +156,34 @@ def test_an_env_continues_saved_curricula_on_the_saved_tiles(tiny_task):
     assert (env.state.base_pos[:, :2] - env.origins[:, :2]).norm(dim=1).max() < 1.0
 
 
-def test_a_resumed_run_continues_its_curricula(tiny_run, tmp_path):
+def resume_doctored(tiny_run, tmp_path, doctor):
+    """Resume a copy of the tiny run for one iteration after `doctor` edited its checkpoint in place;
+    returns the CLI's result, the run dir and the checkpoint as doctored."""
     run_dir = tmp_path / "run"
     shutil.copytree(tiny_run, run_dir)
     checkpoint = load_checkpoint(run_dir / "model_0.pt")
-    assert checkpoint["curricula"]["terrain_levels"].shape == (4,)
-    # go1-rough has no command curriculum, so ranges set here must come back unchanged
-    checkpoint["curricula"]["command_ranges"] = torch.tensor([[-0.3, 0.3], [-0.2, 0.2], [-0.1, 0.1]])
+    doctor(checkpoint)
     torch.save(checkpoint, run_dir / "model_0.pt")
     result = run_cli("train", "--resume", run_dir, "--iterations", "1", "--device", "cpu")
     assert result.returncode == 0, result.stderr
+    return result, run_dir, checkpoint
+
+
+def test_a_resumed_run_continues_its_curricula(tiny_run, tmp_path):
+    def set_ranges(checkpoint):
+        assert checkpoint["curricula"]["terrain_levels"].shape == (4,)
+        # go1-rough has no command curriculum, so ranges set here must come back unchanged
+        checkpoint["curricula"]["command_ranges"] = torch.tensor([[-0.3, 0.3], [-0.2, 0.2], [-0.1, 0.1]])
+
+    result, run_dir, checkpoint = resume_doctored(tiny_run, tmp_path, set_ranges)
     assert "curricula start over" not in result.stdout
     resumed = load_checkpoint(run_dir / "model_1.pt")["curricula"]
     assert torch.equal(resumed["command_ranges"], checkpoint["curricula"]["command_ranges"])
+
+
+def test_a_resumed_checkpoint_without_curricula_says_they_start_over(tiny_run, tmp_path):
+    def drop_curricula(checkpoint):  # as written before checkpoints held them
+        del checkpoint["curricula"]
+
+    result, _, _ = resume_doctored(tiny_run, tmp_path, drop_curricula)
+    assert "model_0.pt holds no curriculum state: the curricula start over" in result.stdout
