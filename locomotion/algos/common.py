@@ -230,10 +230,14 @@ class OffPolicyAlgorithm:
 
     def optimize(self, optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> torch.Tensor:
         """One step of `optimizer` down `loss`, with gradients averaged over ranks and their norm
-        clipped when `max_grad_norm` > 0."""
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        clipped when `max_grad_norm` > 0.
+
+        Gradients go to the optimizer's parameters only: the actor's loss runs through the critic,
+        whose weight gradients backward() would compute only to discard them.
+        """
         params = [p for group in optimizer.param_groups for p in group["params"]]
+        for param, grad in zip(params, torch.autograd.grad(loss, params), strict=True):
+            param.grad = grad
         average_gradients(params)  # across ranks, when distributed: every rank takes the same step
         if self.cfg.max_grad_norm > 0:
             nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import pytest
@@ -68,3 +69,18 @@ def test_without_normalization_the_networks_read_raw_observations(batch):
     algo.observe({"policy": batch.obs["policy"], "critic": batch.obs["critic"]})
     assert not any("normalizer" in key for key in algo.actor.state_dict())
     assert math.isfinite(algo.update(batch)["Loss/critic"].item())
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_the_actor_step_computes_the_actor_gradients_and_none_of_the_critic(name, batch):
+    config = {"sac": SACConfig, "td3": TD3Config}[name](**TINY, max_grad_norm=0.0)
+    algo = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    reference = copy.deepcopy(algo)
+    torch.manual_seed(0)  # SAC's loss samples actions: the same noise for both
+    loss = reference.compute_actor_loss(batch)
+    (loss[0] if name == "sac" else loss).backward()
+    torch.manual_seed(0)
+    algo.actor_step(batch)
+    assert all(p.grad is None for p in algo.critic.parameters())
+    for ours, expected in zip(algo.actor.parameters(), reference.actor.parameters(), strict=True):
+        torch.testing.assert_close(ours.grad, expected.grad)
