@@ -232,12 +232,12 @@ class OffPolicyAlgorithm:
         """One step of `optimizer` down `loss`, with gradients averaged over ranks and their norm
         clipped when `max_grad_norm` > 0.
 
-        Gradients go to the optimizer's parameters only: the actor's loss runs through the critic,
-        whose weight gradients backward() would compute only to discard them.
+        Gradients flow into the optimizer's parameters only: the actor's loss runs through the
+        critic, whose weight gradients that step would otherwise compute and discard.
         """
         params = [p for group in optimizer.param_groups for p in group["params"]]
-        for param, grad in zip(params, torch.autograd.grad(loss, params), strict=True):
-            param.grad = grad
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward(inputs=params)
         average_gradients(params)  # across ranks, when distributed: every rank takes the same step
         if self.cfg.max_grad_norm > 0:
             nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)
