@@ -1,5 +1,5 @@
-"""tools/eval_curve.py: which checkpoints are evaluated to find the first that meets a bar; and
-tools/race_to_bar.py's checks of its arguments."""
+"""tools/eval_curve.py: which checkpoints are evaluated to find the first that meets a bar;
+tools/race_to_bar.py's checks of its arguments; tools/metric_series.py's table."""
 
 import subprocess
 import sys
@@ -61,3 +61,23 @@ def test_race_to_bar_refuses_bad_input_before_training(argv, message, tmp_path):
         [sys.executable, str(TOOLS / "race_to_bar.py"), *argv], capture_output=True, text=True, timeout=120
     )
     assert result.returncode == 2 and message in result.stderr.strip().splitlines()[-1], result.stderr
+
+
+def test_metric_series_tabulates_a_run_and_says_when_it_peaked_and_reached_a_value(tmp_path):
+    (tmp_path / "config.json").write_text("{}")
+    rows = [(0, 0.0, 2.0), (1, 50.0, 0.5), (2, 70.0, 4.0), (3, 130.0, 6.5), (4, 150.0, 6.0)]
+    (tmp_path / "metrics.csv").write_text(
+        "iteration,wall_time_s,tag,value\n" + "".join(f"{i},{s},level,{v}\n" for i, s, v in rows)
+    )
+    result = subprocess.run(
+        [sys.executable, str(TOOLS / "metric_series.py"), str(tmp_path), "level", "--at-least", "6"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    # a row at the first iteration past each minute (60 s default), and the last
+    assert lines[2:5] == ["| 0.00 | 0 | 2.000 |", "| 1.17 | 2 | 4.000 |", "| 2.17 | 3 | 6.500 |"]
+    assert lines[5] == "| 2.50 | 4 | 6.000 |"
+    assert lines[6:] == ["max 6.500 at 2.17 min (iteration 3)", "first reached 6.0 at 2.17 min (iteration 3)"]

@@ -34,7 +34,8 @@ def main() -> None:
         if seconds >= next_mark or i == len(series) - 1:
             print(f"| {seconds / 60:.2f} | {iteration} | {value:.3f} |")
             next_mark = (seconds // args.every_s + 1) * args.every_s
-    print(f"max {max(v for _, _, v in series):.3f}")
+    top_iteration, top_seconds, top = max(series, key=lambda point: point[2])
+    print(f"max {top:.3f} at {top_seconds / 60:.2f} min (iteration {top_iteration})")
     if args.at_least is not None:
         reached = next(((it, s) for it, s, v in series if v >= args.at_least), None)
         print(
