@@ -19,7 +19,7 @@ COMMANDS = (listing, train, play, replay, evaluate, export, terrain, ablate, ben
 
 class OneLineErrorParser(argparse.ArgumentParser):
     """Bad arguments get the one-line error every other bad input gets, without the usage block.
-    The subcommands' parsers inherit this class."""
+    `add_subparsers` makes the subcommands' parsers of this class too."""
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
