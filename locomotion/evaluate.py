@@ -19,6 +19,7 @@ from locomotion.errors import UserInputError
 from locomotion.plots import save_heatmaps
 from locomotion.policy import load_policy
 from locomotion.rollout import Recorder
+from locomotion.sim.capture import CapturedStep
 from locomotion.terrain.grid import column_types
 
 
@@ -27,11 +28,13 @@ class TrackingMetrics:
     far each robot got before that.
 
     lin-vel error = ‖v*_xy − v_xy‖ (m/s), yaw-rate error = |ω*_z − ω_z| (rad/s), per step, base frame.
+    Kept in place on the device, so that `add` can be part of a captured step.
     """
 
     def __init__(self, env: LocomotionEnv, warmup_steps: int):
         n, device = env.num_envs, env.device
-        self.env, self.warmup_steps, self.step = env, warmup_steps, 0
+        self.env, self.warmup_steps = env, warmup_steps
+        self.step = torch.zeros((), dtype=torch.long, device=device)  # steps counted so far
         self.up = torch.ones(n, dtype=torch.bool, device=device)  # not fallen yet
         self.lin_error = torch.zeros(n, device=device)
         self.yaw_error = torch.zeros(n, device=device)
@@ -46,7 +49,7 @@ class TrackingMetrics:
         self.step += 1
         self.up &= ~result.terminated
         self.steps_up += self.up
-        self.end_xy = torch.where(self.up[:, None], env.state.base_pos[:, :2], self.end_xy)
+        self.end_xy.copy_(torch.where(self.up[:, None], env.state.base_pos[:, :2], self.end_xy))
         counted = self.up & (self.step > self.warmup_steps)
         commands, lin_vel, ang_vel = env.commands.value, env.state.base_lin_vel, env.state.base_ang_vel
         self.lin_error += (commands[:, :2] - lin_vel[:, :2]).norm(dim=1) * counted
@@ -77,11 +80,21 @@ def run_policy(
     metrics: TrackingMetrics,
     recorder: Recorder | None = None,
 ) -> None:
+    """Step `env` with the checkpoint's policy; each policy step (actions, env step, metrics) is
+    replayed as one CUDA graph on CUDA."""
     policy = load_policy(checkpoint, env)
-    for _ in range(steps):
-        result = env.step(policy(env.obs))
+    obs = env.obs.clone()  # the policy's input, written in place every step
+
+    def policy_step() -> StepResult:
+        result = env.step(policy(obs))
         metrics.add(result)
-        if recorder is not None:
+        obs.update_(result.obs)
+        return result
+
+    step = CapturedStep(policy_step, env.device, [env.generator])
+    for _ in range(steps):
+        result = step()
+        if recorder is not None:  # reads the env's state, so outside the graph
             recorder.add(result)
 
 

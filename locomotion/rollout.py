@@ -61,7 +61,7 @@ def env_frame(env: LocomotionEnv) -> Frame:
         commands=_np(env.commands.value),
         base_lin_vel=_np(env.state.base_lin_vel),
         base_ang_vel=_np(env.state.base_ang_vel),
-        rewards=_np(torch.stack(list(env.rewards.last.values()), dim=1)),
+        rewards=_np(env.rewards.last),
         foot_contact=_np(env.state.foot_contact),
     )
 
@@ -161,7 +161,7 @@ class Recorder:
             policy_dt=env.step_dt,
             task=env.cfg.name,
             checkpoint=self.checkpoint,
-            reward_names=list(env.rewards.last),
+            reward_names=list(env.rewards.names),
             foot_names=list(env.sim.scene.robot.feet),
             terrain_heights=heights,
             terrain_grid=grid,

@@ -16,16 +16,16 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDict
 
 from locomotion.algos import ALGORITHMS
 from locomotion.algos.replay_buffer import ReplayBuffer
 from locomotion.config import OffPolicyConfig, SACConfig, TD3Config
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError, unknown_name
+from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import save_atomic
 from locomotion.train.distributed import any_rank, broadcast_modules, init_process_group, ranks
-from locomotion.train.logger import LearnerDiverged, RunWriter
+from locomotion.train.logger import EpisodeReturns, LearnerDiverged, RunWriter, device_clock
 
 
 def check_config(cfg: OffPolicyConfig, name: str) -> None:
@@ -88,40 +88,21 @@ class Means:
         return {k: s / c for k, s, c in zip(keys, sums, counts, strict=True) if c > 0}
 
 
-class EpisodeReturns:
-    """Every env's return and length so far in its episode."""
-
-    def __init__(self, num_envs: int, device: str):
-        self.returns = torch.zeros(num_envs, device=device)
-        self.lengths = torch.zeros(num_envs, device=device)
-
-    def step(self, rewards: torch.Tensor, done: torch.Tensor) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
-        """Add one step's rewards [N]; returns the means over the episodes that `done` [N] ends, and
-        how many it ends."""
-        self.returns += rewards
-        self.lengths += 1
-        ended = done.sum()
-        means = {
-            "Train/mean_reward": (self.returns * done).sum() / ended.clamp(min=1),
-            "Train/mean_episode_length": (self.lengths * done).sum() / ended.clamp(min=1),
-        }
-        self.returns.masked_fill_(done, 0.0)
-        self.lengths.masked_fill_(done, 0.0)
-        return means, ended
-
-
-def _clock(device: str) -> float:
-    """The monotonic clock, read once the device has finished its queued work."""
-    if device.startswith("cuda"):
-        torch.cuda.synchronize(device)
-    return time.monotonic()
-
-
 class OffPolicyRunner:
-    """SAC or TD3 on `env`, with what `train` uses of PPO's Runner: `restore` and `learn`."""
+    """SAC or TD3 on `env`, with what `train` uses of PPO's Runner: `restore` and `learn`.
+
+    Each env step of the collection (explore, env step, store) replays as one CUDA graph, like
+    PPO's; what it logs adds up on the device until the iteration ends.
+    """
 
     def __init__(
-        self, env: LocomotionEnv, algo: str, run_dir: Path, deadline: float | None, meta: dict[str, Any]
+        self,
+        env: LocomotionEnv,
+        algo: str,
+        run_dir: Path,
+        deadline: float | None,
+        meta: dict[str, Any],
+        graph: bool = True,
     ):
         if algo not in ALGORITHMS:
             raise unknown_name("algorithm", algo, ALGORITHMS)
@@ -143,9 +124,23 @@ class OffPolicyRunner:
             env.device,
         )
         self.episodes = EpisodeReturns(env.num_envs, env.device)
+        self.obs = env.obs.clone()  # the actor's input, written in place every step
+        self.reset = torch.ones(env.num_envs, dtype=torch.bool, device=env.device)  # new episodes
+        self.collect_step = CapturedStep(self._collect_step, env.device, [env.generator], enabled=graph)
         init_process_group(env.device)
         self.current_learning_iteration = 0
         self._last_print = -math.inf
+
+    def _collect_step(self) -> None:
+        """Explore from `obs`, step every env and store the transition."""
+        self.algo.observe(self.obs)
+        actions = self.algo.explore(self.obs, self.reset)
+        result = self.env.step(actions)
+        self.buffer.write(self.obs, actions, result.reward, result.terminated, result.truncated)
+        done = result.terminated | result.truncated
+        self.episodes.step(result.reward, done)
+        self.obs.update_(result.obs)
+        self.reset.copy_(done)
 
     def restore(self, checkpoint: dict[str, Any], path: Path) -> None:
         """Continue after the checkpoint's iteration with its networks, targets, optimizers,
@@ -178,12 +173,12 @@ class OffPolicyRunner:
         broadcast_modules(self.algo.checkpointed_modules())  # every rank starts from rank 0's networks
         main = ranks().is_main  # only rank 0 logs and checkpoints
         writer = RunWriter(str(self.run_dir)) if main else None
-        obs = env.obs
-        reset = torch.ones(env.num_envs, dtype=torch.bool, device=env.device)  # every episode is new
+        self.obs.update_(env.obs)  # a resume reset the envs
+        self.reset.fill_(True)  # every episode is new
         first, last = self.current_learning_iteration, self.current_learning_iteration + iterations - 1
         try:
             for it in range(first, last + 1):
-                obs, reset, scalars = self._iteration(it, obs, reset, writer)
+                scalars = self._iteration(it, writer)
                 out_of_time = any_rank(
                     self.deadline is not None and time.monotonic() >= self.deadline, env.device
                 )
@@ -197,32 +192,23 @@ class OffPolicyRunner:
             if writer is not None:
                 writer.stop()
 
-    def _iteration(
-        self, it: int, obs: TensorDict, reset: torch.Tensor, writer: RunWriter | None
-    ) -> tuple[TensorDict, torch.Tensor, dict[str, float]]:
-        """Collect, then update, then log iteration `it`: returns the latest observations, which envs
-        just reset, and the scalars logged."""
+    def _iteration(self, it: int, writer: RunWriter | None) -> dict[str, float]:
+        """Collect, then update, then log iteration `it`; returns the scalars logged."""
         env, cfg, algo = self.env, self.cfg, self.algo
         logs = Means(env.device)
-        start = _clock(env.device)
+        start = device_clock(env.device)
         with torch.no_grad():  # not inference_mode: the stored tensors feed the gradient updates
             for _ in range(cfg.steps_per_iteration):
-                algo.observe(obs)
-                actions = algo.explore(obs, reset)
-                result = env.step(actions)
-                self.buffer.add(obs, actions, result.reward, result.terminated, result.truncated)
-                obs, reset = result.obs, result.terminated | result.truncated
-                logs.add(result.log)
-                logs.add({"Train/mean_step_reward": result.reward.mean()})
-                logs.add(*self.episodes.step(result.reward, reset))
-        collected = _clock(env.device)
+                self.collect_step()
+                self.buffer.steps += 1  # the step `write` stored: counted here, outside the graph
+        collected = device_clock(env.device)
         learning = self.buffer.size >= cfg.learning_starts
         updates = cfg.steps_per_iteration * cfg.updates_per_step if learning else 0
         for _ in range(updates):
             logs.add(algo.update(self.buffer.sample(cfg.batch_size)))
-        learned = _clock(env.device)
+        learned = device_clock(env.device)
 
-        scalars = logs.result()
+        scalars = logs.result() | env.read_log() | self.episodes.read()
         bad = {k: v for k, v in scalars.items() if k.startswith("Loss/") and not math.isfinite(v)}
         if bad:
             raise LearnerDiverged(f"the learner diverged at iteration {it}: non-finite losses {bad}")
@@ -236,7 +222,7 @@ class OffPolicyRunner:
             for tag, value in scalars.items():
                 writer.add_scalar(tag, value, it)
             writer.end_iteration()
-        return obs, reset, scalars
+        return scalars
 
     def _progress(self, it: int, first: int, last: int, scalars: dict[str, float]) -> None:
         """One line every 10 s, and after the first and the last iteration."""

@@ -55,6 +55,7 @@ class ReplayBuffer:
         self.terminated = torch.zeros(capacity, num_envs, dtype=torch.bool, device=device)
         self.truncated = torch.zeros_like(self.terminated)
         self.steps = 0  # steps added in all; the newest sits in slot (steps − 1) % capacity
+        self._slot = torch.zeros(1, dtype=torch.long, device=device)  # steps % capacity, on the device
 
     @property
     def size(self) -> int:
@@ -71,14 +72,27 @@ class ReplayBuffer:
     ) -> None:
         """One step of every env: s_t (group -> [N, d]), a_t [N, |A|], r_t [N], and whether the step
         ended the episode by a termination or by a timeout ([N] bool each)."""
-        slot = self.steps % self.capacity
-        for group, storage in self.obs.items():
-            storage[slot] = obs[group]
-        self.actions[slot] = actions
-        self.rewards[slot] = rewards
-        self.terminated[slot] = terminated
-        self.truncated[slot] = truncated
+        self.write(obs, actions, rewards, terminated, truncated)
         self.steps += 1
+
+    def write(
+        self,
+        obs: Mapping[str, torch.Tensor],
+        actions: torch.Tensor,
+        rewards: torch.Tensor,
+        terminated: torch.Tensor,
+        truncated: torch.Tensor,
+    ) -> None:
+        """`add`'s device side alone, at a slot held on the device, so that it can be replayed from
+        a CUDA graph; the caller then counts the step (`steps += 1`)."""
+        slot = self._slot
+        for group, storage in self.obs.items():
+            storage.index_copy_(0, slot, obs[group][None])
+        self.actions.index_copy_(0, slot, actions[None])
+        self.rewards.index_copy_(0, slot, rewards[None])
+        self.terminated.index_copy_(0, slot, terminated[None])
+        self.truncated.index_copy_(0, slot, truncated[None])
+        self._slot.copy_((slot + 1) % self.capacity)
 
     def sample(self, batch_size: int) -> Batch:
         """`batch_size` transitions, uniform over the envs and over the steps that can start a window."""

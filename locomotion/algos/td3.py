@@ -63,7 +63,7 @@ class TD3(OffPolicyAlgorithm):
         low, high = self.exploration_std
         # σ_i ~ U(σ_min, σ_max), drawn anew whenever env i starts an episode
         fresh = low + (high - low) * torch.rand_like(self.noise_std)
-        self.noise_std = torch.where(reset[:, None], fresh, self.noise_std)
+        self.noise_std.copy_(torch.where(reset[:, None], fresh, self.noise_std))
         actions, bound = self.actor(obs["policy"]), self.actor.bound
         # a = clip(π(s) + σ_i ε, a_low, a_high),  ε ~ N(0, I)
         return (actions + self.noise_std * torch.randn_like(actions)).clamp(-bound, bound)

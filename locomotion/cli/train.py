@@ -54,6 +54,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     budget.add_argument("--minutes", type=positive_float, help="train for this much wall-clock time")
     p.add_argument("--seed", type=int, default=0, help="seed of the networks, envs and randomization")
+    p.add_argument(
+        "--eager",
+        action="store_true",
+        help="launch each policy step's kernels one by one instead of replaying it as a CUDA graph "
+        "(slower; the reference the graph is tested against, and a way to debug a new term)",
+    )
     p.add_argument("--run-dir", type=Path, help="where the run goes (default: runs/<task>/<date_time>)")
     add_overrides(p)
     p.add_argument(
@@ -90,7 +96,15 @@ def run(args: argparse.Namespace) -> None:
             run_dir.mkdir(parents=True, exist_ok=True)
         algo = args.algo or "ppo"
         request = TrainRequest(
-            task, run_dir, num_envs, device, args.seed, _iterations(args), args.minutes, algo=algo
+            task,
+            run_dir,
+            num_envs,
+            device,
+            args.seed,
+            _iterations(args),
+            args.minutes,
+            algo=algo,
+            graph=not args.eager,
         )
     where = ranks()
     if where.is_main:
@@ -158,7 +172,16 @@ def _resume_request(args: argparse.Namespace) -> TrainRequest:
     num_envs = args.num_envs or info.get("num_envs", default_envs)
     seed = info.get("seed", args.seed)
     return TrainRequest(
-        task, run_dir, num_envs, device, seed, _iterations(args), args.minutes, resume=True, algo=algo
+        task,
+        run_dir,
+        num_envs,
+        device,
+        seed,
+        _iterations(args),
+        args.minutes,
+        resume=True,
+        algo=algo,
+        graph=not args.eager,
     )
 
 

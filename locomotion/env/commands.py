@@ -15,6 +15,7 @@ class VelocityCommand:
     Each env draws a new command when its timer runs out. A `standing_fraction` of draws are zero.
     In heading mode the yaw rate follows a sampled heading: ωz = clip(k · wrap(ψ* − ψ), ωz range).
     `hold(mask, value)` pins commands (for evaluation and the viewer) until `release(mask)`.
+    Every tensor here is written in place, so a captured step keeps reading the live values.
     """
 
     def __init__(self, cfg: CommandConfig, num_envs: int, device: str, generator: torch.Generator):
@@ -27,6 +28,8 @@ class VelocityCommand:
         self.standing = torch.zeros(num_envs, dtype=torch.bool, device=device)
         ranges = (cfg.lin_vel_x, cfg.lin_vel_y, cfg.ang_vel_z)
         self.ranges = torch.tensor(ranges, device=device)  # [3, 2] low, high; the curriculum widens vx
+        step = cfg.curriculum.step
+        self._widening = torch.tensor([-step, step], device=device)  # of the vx range's (low, high)
 
     def _uniform(self, low: torch.Tensor | float, high: torch.Tensor | float, shape: tuple[int, ...]):
         u = torch.rand(shape, device=self.value.device, generator=self._generator)
@@ -39,12 +42,12 @@ class VelocityCommand:
         draw = self._uniform(self.ranges[:, 0], self.ranges[:, 1], (n, 3))
         standing = torch.rand(n, device=draw.device, generator=self._generator) < self.cfg.standing_fraction
         draw = torch.where(standing[:, None], 0.0, draw)
-        self.value = torch.where(mask[:, None], draw, self.value)
+        self.value.copy_(torch.where(mask[:, None], draw, self.value))
         heading = self._uniform(-math.pi, math.pi, (n,))
-        self.heading_target = torch.where(mask, heading, self.heading_target)
+        self.heading_target.copy_(torch.where(mask, heading, self.heading_target))
         low, high = self.cfg.resample_s
-        self.time_left = torch.where(mask, self._uniform(low, high, (n,)), self.time_left)
-        self.standing = torch.where(mask, standing, self.standing)
+        self.time_left.copy_(torch.where(mask, self._uniform(low, high, (n,)), self.time_left))
+        self.standing.copy_(torch.where(mask, standing, self.standing))
 
     def update(self, dt: float, base_yaw: torch.Tensor) -> None:
         """Advance timers by `dt`, resample the envs whose time is up, and steer toward headings."""
@@ -59,16 +62,15 @@ class VelocityCommand:
 
     def hold(self, mask: torch.Tensor, value: torch.Tensor) -> None:
         """Pin the commands of envs in `mask` to `value` [N, 3] or [3]."""
-        self.value = torch.where(mask[:, None], value, self.value)
-        self.held = self.held | mask
+        self.value.copy_(torch.where(mask[:, None], value, self.value))
+        self.held |= mask
 
     def release(self, mask: torch.Tensor) -> None:
-        self.held = self.held & ~mask
+        self.held &= ~mask
         self.resample(mask)
 
-    def widen(self) -> None:
-        """Curriculum step: widen the vx range by `step`, up to its configured maximum."""
-        curriculum = self.cfg.curriculum
-        low, high = curriculum.max_lin_vel_x
-        self.ranges[0, 0] = max(low, self.ranges[0, 0].item() - curriculum.step)
-        self.ranges[0, 1] = min(high, self.ranges[0, 1].item() + curriculum.step)
+    def widen(self, when: torch.Tensor) -> None:
+        """Curriculum step, where the 0-d bool `when` holds: widen the vx range by `step` at both
+        ends, up to its configured maximum (decided on the device, without a host sync)."""
+        low, high = self.cfg.curriculum.max_lin_vel_x
+        self.ranges[0].copy_((self.ranges[0] + self._widening * when).clamp(low, high))

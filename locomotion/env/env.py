@@ -10,7 +10,7 @@ from tensordict import TensorDict
 
 from locomotion.config import TaskConfig
 from locomotion.env.commands import VelocityCommand
-from locomotion.env.managers import ObservationManager, RewardManager, TerminationManager
+from locomotion.env.managers import EpisodeLog, ObservationManager, RewardManager, TerminationManager
 from locomotion.env.randomization import Randomizer
 from locomotion.env.state import RobotState
 from locomotion.errors import UserInputError
@@ -37,7 +37,6 @@ class StepResult:
     reward: torch.Tensor  # [N]
     terminated: torch.Tensor  # [N] bool
     truncated: torch.Tensor  # [N] bool
-    log: dict[str, torch.Tensor]  # namespaced scalars: Episode_Reward/*, Episode_Termination/*, Perf/*
 
 
 class LocomotionEnv:
@@ -45,6 +44,11 @@ class LocomotionEnv:
 
     Terms read: `state` (RobotState), `commands` (VelocityCommand), `actions` and `last_actions`
     [N, nj], `terminated` [N], `step_dt`, and `ground_height(xy)`.
+
+    A step never waits for the device: resets go by masks (every step runs the reset, for the envs
+    that are done), and the logs add up on the device until `read_log()`. State carried between
+    steps is written in place, so the step can be replayed as a CUDA graph
+    (`locomotion.sim.capture`).
     """
 
     def __init__(self, cfg: TaskConfig, num_envs: int, device: str | None = None, seed: int = 0):
@@ -89,6 +93,11 @@ class LocomotionEnv:
             raise UserInputError(
                 "commands.curriculum needs the reward term 'track_lin_vel_xy' to judge tracking"
             )
+        self.episode_log = EpisodeLog(
+            [f"Episode_Reward/{name}" for name in self.rewards.names]
+            + [f"Episode_Termination/{name}" for name in self.terminations.names],
+            self.device,
+        )
         everyone = torch.ones(num_envs, dtype=torch.bool, device=self.device)
         self._reset(everyone)
         self.observations = ObservationManager(cfg.observations, self, self.generator)
@@ -133,8 +142,8 @@ class LocomotionEnv:
         Order: actions → decimated PD physics → faults → terminations → rewards → resets
         (with randomization) → commands and pushes → observations.
         """
-        self.last_actions = self.actions
-        self.actions = actions.detach().clone()
+        self.last_actions.copy_(self.actions)
+        self.actions.copy_(actions)
         self.sim.ctrl.copy_(self.targets(self.actions))
         self.sim.step()
         self.episode_length += 1
@@ -148,47 +157,56 @@ class LocomotionEnv:
         self.state.end_step()
 
         done = self.terminated | truncated
-        log = self._reset(done) if bool(done.any()) else {}
+        self._reset(done)
         self.nan_resets += faults.sum()
-        log["Perf/nan_resets"] = self.nan_resets
-        if self.terrain_curriculum is not None:
-            log |= self.terrain_curriculum.log()
 
         self.commands.update(self.step_dt, yaw(self.state.base_quat))
         self.randomizer.push(self.step_dt)
         self.obs = self.observations.compute(self, done)
-        return StepResult(self.obs, reward, self.terminated, truncated, log)
+        return StepResult(self.obs, reward, self.terminated, truncated)
 
-    def _reset(self, mask: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Start new episodes in the envs of `mask` [N]; returns the closed episodes' logs."""
-        log = self.rewards.reset(mask, self.cfg.episode_length_s) | self.terminations.reset(mask)
-        if self.cfg.commands.curriculum.enabled:
-            self._command_curriculum(log["Episode_Reward/track_lin_vel_xy"])
+    def read_log(self) -> dict[str, float]:
+        """The namespaced scalars to log, copied to the host: `Episode_Reward/<term>` (per second) and
+        `Episode_Termination/<term>` (share of episodes), means over the episodes that ended since
+        the last call; `Perf/nan_resets` (faulted worlds reset so far); `Curriculum/*`."""
+        log = self.episode_log.read() | {"Perf/nan_resets": float(self.nan_resets)}
         if self.terrain_curriculum is not None:
-            self._terrain_curriculum(mask)
+            log |= {key: float(value) for key, value in self.terrain_curriculum.log().items()}
+        return log
+
+    def _reset(self, mask: torch.Tensor) -> None:
+        """Start new episodes in the envs of `mask` [N], logging the episodes that ran."""
+        ended = mask & (self.episode_length > 0)
+        rewards = self.rewards.reset(mask) / self.cfg.episode_length_s  # [K] per second, summed
+        terminations = self.terminations.reset(mask)
+        count = ended.sum()
+        self.episode_log.add(torch.cat([rewards, terminations.float()]), count)
+        if self.cfg.commands.curriculum.enabled:
+            tracking = rewards[self.rewards.names.index("track_lin_vel_xy")] / count.clamp(min=1)
+            self._command_curriculum(tracking, count > 0)
+        if self.terrain_curriculum is not None:
+            self._terrain_curriculum(mask, ended)
         self.randomizer.on_reset(mask)
         qpos, qvel = self.randomizer.start_state(self.origins)
         self.sim.reset(mask, qpos, qvel)
         self.state.reset(mask)
         self.targets.reset(mask)
-        self.actions = torch.where(mask[:, None], 0.0, self.actions)
-        self.last_actions = torch.where(mask[:, None], 0.0, self.last_actions)
+        self.actions.masked_fill_(mask[:, None], 0.0)
+        self.last_actions.masked_fill_(mask[:, None], 0.0)
         self.episode_length.masked_fill_(mask, 0)
         self.commands.resample(mask)
-        return log
 
-    def _terrain_curriculum(self, mask: torch.Tensor) -> None:
-        """Move the levels of envs whose episodes ran, by distance walked, and pick their tiles' origins."""
-        ran = mask & (self.episode_length > 0)
+    def _terrain_curriculum(self, mask: torch.Tensor, ended: torch.Tensor) -> None:
+        """Move the levels of envs whose episodes ended, by distance walked, and pick the tiles'
+        origins of the envs in `mask`."""
         walked = (self.state.base_pos[:, :2] - self.origins[:, :2]).norm(dim=1)
         commanded = self.commands.value[:, :2].norm(dim=1) * self.cfg.episode_length_s
         curriculum = self.terrain_curriculum
         assert curriculum is not None, "called on terrain tasks only"
-        curriculum.update(ran, walked, commanded)
-        self.origins = torch.where(mask[:, None], curriculum.origins(), self.origins)
+        curriculum.update(ended, walked, commanded)
+        self.origins.copy_(torch.where(mask[:, None], curriculum.origins(), self.origins))
 
-    def _command_curriculum(self, tracking_per_s: torch.Tensor) -> None:
+    def _command_curriculum(self, tracking_per_s: torch.Tensor, any_ended: torch.Tensor) -> None:
         """Widen the vx range once closed episodes earn `threshold` of the tracking reward's maximum."""
         best = self.cfg.rewards["track_lin_vel_xy"].weight  # per second, when tracking is perfect
-        if tracking_per_s.item() > self.cfg.commands.curriculum.threshold * best:
-            self.commands.widen()
+        self.commands.widen(any_ended & (tracking_per_s > self.cfg.commands.curriculum.threshold * best))

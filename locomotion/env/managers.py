@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -29,8 +29,9 @@ def _check_output(name: str, kind: str, value: Any, num_envs: int, dtype: torch.
         raise TypeError(f"{kind} term {name!r} returned {value.shape[0]} rows for {num_envs} envs")
 
 
-def _reset(terms: Mapping[str, Any], mask: torch.Tensor) -> None:
-    for term in terms.values():
+def _reset(terms: Iterable[Any], mask: torch.Tensor) -> None:
+    """Reset the stateful terms (classes with `reset(mask)`) for the envs in `mask`."""
+    for term in terms:
         if hasattr(term, "reset"):
             term.reset(mask)
 
@@ -60,6 +61,7 @@ class ObservationManager:
     """Observation groups (e.g. `policy`, `critic`) as one TensorDict of [N, history · d] tensors.
 
     Each term's value gets uniform noise (when the group's noise is on), then is scaled and clipped.
+    The history is kept in place; each `compute` returns new tensors.
     """
 
     def __init__(self, groups: Mapping[str, ObsGroupConfig], env: LocomotionEnv, generator: torch.Generator):
@@ -103,12 +105,12 @@ class ObservationManager:
         out = {}
         for group in self.cfg:
             frame = self._frame(group, env)
-            history = torch.roll(self._history[group], shifts=-1, dims=1)
-            history[:, -1] = frame
+            history = self._history[group]
+            shifted = torch.cat([history[:, 1:], frame[:, None]], dim=1)  # newest last
             if reset_mask is not None:
-                history = torch.where(reset_mask[:, None, None], frame[:, None], history)
-            self._history[group] = history
-            out[group] = history.flatten(1)
+                shifted = torch.where(reset_mask[:, None, None], frame[:, None], shifted)
+            history.copy_(shifted)
+            out[group] = shifted.flatten(1)
         return TensorDict(out, batch_size=[env.num_envs])
 
     def dims(self) -> dict[str, int]:
@@ -116,70 +118,93 @@ class ObservationManager:
 
 
 class RewardManager:
-    """r = Σᵢ wᵢ fᵢ dt (clipped at 0 if `only_positive`), with per-term episode sums for logging."""
+    """r = Σᵢ wᵢ fᵢ dt (clipped at 0 if `only_positive`), with per-term episode sums for logging.
+
+    `last` [N, K] holds this step's weighted terms and `episode_sums` [N, K] their sums over each
+    env's episode, in the order of `names`; both are written in place.
+    """
 
     def __init__(
         self, terms: Mapping[str, RewardTermConfig], env: LocomotionEnv, only_positive: bool = False
     ):
         self.only_positive = only_positive
-        self.weights = {name: term.weight for name, term in terms.items()}
-        self._terms = {
-            name: REWARDS.build(name, t.params, env, f"rewards.{name}") for name, t in terms.items()
-        }
-        self.episode_sums = {name: torch.zeros(env.num_envs, device=env.device) for name in terms}
-        self.last = {name: torch.zeros(env.num_envs, device=env.device) for name in terms}  # weighted
+        self.names = list(terms)
+        self._terms = [REWARDS.build(name, t.params, env, f"rewards.{name}") for name, t in terms.items()]
+        self._scale = torch.tensor([t.weight * env.step_dt for t in terms.values()], device=env.device)
+        self.episode_sums = torch.zeros(env.num_envs, len(terms), device=env.device)
+        self.last = torch.zeros_like(self.episode_sums)
         self._checked = False
 
     def compute(self, env: LocomotionEnv, valid: torch.Tensor) -> torch.Tensor:
         """Total reward [N]. Envs not `valid` (faulted worlds) get 0 and add nothing to the sums."""
-        total = torch.zeros(env.num_envs, device=env.device)
-        for name, term in self._terms.items():
-            value = term(env)
-            if not self._checked:
+        values = [term(env) for term in self._terms]
+        if not self._checked:
+            for name, value in zip(self.names, values, strict=True):
                 _check_output(name, "Reward", value, env.num_envs, torch.float32, 1)
-            weighted = torch.where(valid, value * (self.weights[name] * env.step_dt), 0.0)
-            self.last[name] = weighted
-            self.episode_sums[name] += weighted
-            total += weighted
-        self._checked = True
+            self._checked = True
+        weighted = torch.where(valid[:, None], torch.stack(values, dim=1) * self._scale, 0.0)  # [N, K]
+        self.last.copy_(weighted)
+        self.episode_sums += weighted
+        total = weighted.sum(dim=1)
         return total.clamp(min=0.0) if self.only_positive else total
 
-    def reset(self, mask: torch.Tensor, episode_length_s: float) -> dict[str, torch.Tensor]:
-        """Close the episodes in `mask`: mean per-second sums `Episode_Reward/<term>`, then zero them."""
-        count = mask.sum().clamp(min=1)
-        log = {}
-        for name, sums in self.episode_sums.items():
-            log[f"Episode_Reward/{name}"] = (sums * mask).sum() / count / episode_length_s
-            sums.masked_fill_(mask, 0.0)
+    def reset(self, mask: torch.Tensor) -> torch.Tensor:
+        """Close the episodes in `mask`: returns each term's sum over them [K], then zeroes them."""
+        closed = (self.episode_sums * mask[:, None]).sum(dim=0)
+        self.episode_sums.masked_fill_(mask[:, None], 0.0)
         _reset(self._terms, mask)
-        return log
+        return closed
 
 
 class TerminationManager:
-    """terminated = OR of the termination terms, with each term's share logged."""
+    """terminated = OR of the termination terms; `last` [N, K] holds which terms fired this step."""
 
     def __init__(self, terms: Mapping[str, TerminationTermConfig], env: LocomotionEnv):
-        self._terms = {
-            name: TERMINATIONS.build(name, t.params, env, f"terminations.{name}") for name, t in terms.items()
-        }
-        self.last: dict[str, torch.Tensor] = {}
+        self.names = list(terms)
+        self._terms = [
+            TERMINATIONS.build(name, t.params, env, f"terminations.{name}") for name, t in terms.items()
+        ]
+        self.last = torch.zeros(env.num_envs, len(terms), dtype=torch.bool, device=env.device)
         self._checked = False
 
     def compute(self, env: LocomotionEnv) -> torch.Tensor:
-        terminated = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
-        for name, term in self._terms.items():
-            value = term(env)
-            if not self._checked:
+        values = [term(env) for term in self._terms]
+        if not self._checked:
+            for name, value in zip(self.names, values, strict=True):
                 _check_output(name, "Termination", value, env.num_envs, torch.bool, 1)
-            self.last[name] = value
-            terminated |= value
-        self._checked = True
-        return terminated
+            self._checked = True
+        if not values:
+            return torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+        fired = torch.stack(values, dim=1)  # [N, K]
+        self.last.copy_(fired)
+        return fired.any(dim=1)
 
-    def reset(self, mask: torch.Tensor) -> dict[str, torch.Tensor]:
-        count = mask.sum().clamp(min=1)
-        log = {
-            f"Episode_Termination/{name}": (value & mask).sum() / count for name, value in self.last.items()
-        }
+    def reset(self, mask: torch.Tensor) -> torch.Tensor:
+        """Close the episodes in `mask`: returns how many of them each term ended [K], then clears
+        their rows of `last`, so that an episode is counted once."""
+        ended_by = (self.last & mask[:, None]).sum(dim=0)
+        self.last.masked_fill_(mask[:, None], False)
         _reset(self._terms, mask)
-        return log
+        return ended_by
+
+
+class EpisodeLog:
+    """Means over the episodes that ended since the last `read()`, summed on the device, so that
+    stepping never waits for the host; `read()` copies them out once."""
+
+    def __init__(self, keys: list[str], device: str):
+        self.keys = keys
+        self._sums = torch.zeros(len(keys), device=device)
+        self._count = torch.zeros((), device=device)
+
+    def add(self, sums: torch.Tensor, count: torch.Tensor) -> None:
+        """Add the per-key sums [K] over `count` (0-d) episodes that just ended."""
+        self._sums += sums
+        self._count += count
+
+    def read(self) -> dict[str, float]:
+        """Each key's mean per episode; empty when no episode ended."""
+        *sums, count = torch.cat([self._sums, self._count[None]]).tolist()
+        self._sums.zero_()
+        self._count.zero_()
+        return {key: value / count for key, value in zip(self.keys, sums, strict=True)} if count else {}

@@ -15,7 +15,8 @@ class Randomizer:
     """Writes each reset env's friction, base mass, base COM and PD gains, and pushes robots.
 
     Values are drawn per env at its reset (uniform in the configured ranges) and written in place
-    into the simulator's per-world model fields. With `enabled` off the nominal values stay.
+    into the simulator's per-world model fields, before the simulator's reset, which refreshes the
+    fields derived from the masses. With `enabled` off the nominal values stay.
     """
 
     def __init__(self, cfg: RandomizationConfig, sim: BatchedSim, generator: torch.Generator):
@@ -66,7 +67,6 @@ class Randomizer:
         offset = cfg.base_com_offset
         com = self._nominal_com + self._uniform((-offset, offset), (n, 3))
         sim.body_ipos[:, self._base] = torch.where(mask[:, None], com, sim.body_ipos[:, self._base])
-        sim.mass_changed()
         kp = self._kp * self._uniform(cfg.kp_scale, (n, 1))
         kd = self._kd * self._uniform(cfg.kd_scale, (n, 1))
         # Position actuator: gain = kp; bias = (0, −kp, −kd), so τ = kp q* − kp q − kd q̇.
@@ -87,4 +87,4 @@ class Randomizer:
 
     def _draw_push_times(self, mask: torch.Tensor) -> None:
         times = self._uniform(self.cfg.push_interval_s, (self.sim.num_worlds,))
-        self._push_timer = torch.where(mask, times, self._push_timer)
+        self._push_timer.copy_(torch.where(mask, times, self._push_timer))

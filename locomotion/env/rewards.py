@@ -134,14 +134,14 @@ class feet_air_time:
         landing = contact & ~self.was_in_contact
         self.air_time += env.step_dt
         reward = ((self.air_time - self.threshold) * landing).sum(dim=1)
-        self.air_time = torch.where(contact, 0.0, self.air_time)
-        self.was_in_contact = contact
+        self.air_time.masked_fill_(contact, 0.0)
+        self.was_in_contact.copy_(contact)
         moving = env.commands.value.norm(dim=1) > self.command_threshold
         return reward * moving
 
     def reset(self, mask: torch.Tensor) -> None:
-        self.air_time = torch.where(mask[:, None], 0.0, self.air_time)
-        self.was_in_contact = torch.where(mask[:, None], True, self.was_in_contact)
+        self.air_time.masked_fill_(mask[:, None], 0.0)
+        self.was_in_contact.masked_fill_(mask[:, None], True)
 
 
 @register

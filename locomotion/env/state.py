@@ -13,6 +13,8 @@ class RobotState:
     """Derived state of every env's robot, refreshed by `update()` after each step and reset.
 
     Frames: `base_*_vel` and `projected_gravity` are in the base frame; positions are in the world.
+    Every field is recomputed from the simulator's buffers by `update()`, except `last_joint_vel`,
+    the one value carried between steps, which is written in place.
     """
 
     def __init__(self, sim: BatchedSim, policy_dt: float):
@@ -60,12 +62,12 @@ class RobotState:
 
     def end_step(self) -> None:
         """Remember this step's joint velocities for the next step's accelerations."""
-        self.last_joint_vel = self.joint_vel
+        self.last_joint_vel.copy_(self.joint_vel)
 
     def reset(self, mask: torch.Tensor) -> None:
         """After a reset: refresh, and make the reset envs' accelerations zero."""
         self.update()
-        self.last_joint_vel = torch.where(mask[:, None], self.joint_vel, self.last_joint_vel)
+        self.last_joint_vel.copy_(torch.where(mask[:, None], self.joint_vel, self.last_joint_vel))
 
 
 def _block(sim: BatchedSim, block: SensorBlock) -> torch.Tensor:

@@ -1,12 +1,13 @@
 """N worlds of one scene, stepped together by MuJoCo Warp, with their state shared with torch.
 
 The decimated step (all physics substeps of one policy step) and the masked reset are each captured
-once in a graph (a CUDA graph on the GPU; Warp records one on the CPU too) and replayed.
+once in a graph (a CUDA graph on the GPU; Warp records one on the CPU too) and replayed. Their work
+goes on torch's current CUDA stream, so it is ordered with the torch work around it without host
+syncs; inside a larger capture (`locomotion.sim.capture`) the kernels themselves are recorded.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 
 import mujoco
@@ -16,12 +17,13 @@ import torch
 import warp as wp
 
 from locomotion.errors import UserInputError
+from locomotion.sim.capture import capturing
 from locomotion.sim.device import resolve_device
 from locomotion.sim.kernels import set_state
 from locomotion.sim.scene import Scene
 
 # Model fields with one copy per world, so that domain randomization can write them in place.
-# body_subtreemass is derived from body_mass; set_const's FIXED group refreshes it (microseconds).
+# body_subtreemass is derived from body_mass; every reset refreshes it (set_const's FIXED group).
 # The invweight0 fields, which only scale constraint softness, keep their nominal values: their
 # refresh (INERT0) costs as much as a whole decimated step, and resets happen at every step.
 PER_WORLD_FIELDS = (
@@ -58,7 +60,8 @@ class BatchedSim:
       body_ipos [N, nbody, 3], actuator_gainprm / actuator_biasprm [N, nu, 10].
 
     After `step()` and `reset()`, xpos and xquat match qpos; sensordata and actuator_force come
-    from the last substep's forward pass, one substep (dt) behind.
+    from the last substep's forward pass, one substep (dt) behind. Write body_mass or body_ipos
+    before a reset: the reset refreshes the fields derived from them.
 
     `graph=False` launches the kernels one by one instead of replaying graphs (for debugging).
     """
@@ -91,10 +94,10 @@ class BatchedSim:
             self._reset_qpos = wp.zeros((num_worlds, mjm.nq), dtype=float)
             self._reset_qvel = wp.zeros((num_worlds, mjm.nv), dtype=float)
         self._make_views()
-        self._mass_changed = False
-        self._streams = _StreamSync(self.device)
-        self._step = self._capture(self._substeps) if graph else self._substeps
-        self._reset = self._capture(self._masked_reset) if graph else self._masked_reset
+        self._cuda = self.device.startswith("cuda")
+        self._warp_streams: dict[int, wp.Stream] = {}  # torch's streams, as Warp streams
+        self._step_graph = self._capture(self._substeps) if graph else None
+        self._reset_graph = self._capture(self._masked_reset) if graph else None
         home = torch.as_tensor(scene.home_qpos, dtype=torch.float32, device=self.device)
         self.reset(torch.ones(num_worlds, dtype=torch.bool, device=self.device), home.expand(num_worlds, -1))
 
@@ -124,17 +127,14 @@ class BatchedSim:
 
     def step(self) -> None:
         """Advance every world by `decimation` substeps, holding `ctrl` (the PD targets)."""
-        if self._mass_changed:
-            with wp.ScopedDevice(self.device), self._streams:
-                mjw.set_const(self.model, self.data, groups=mjw.SetConstGroup.FIXED)
-            self._mass_changed = False
-        self._run(self._step)
+        self._run(self._step_graph, self._substeps)
 
     def reset(self, mask: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor | None = None) -> None:
         """Reset the worlds where `mask` [N] is true to `qpos` [N, nq] and `qvel` [N, nv] (default 0).
 
         Everything else in those worlds is cleared (contacts, warm start, forces), and their
-        kinematics (xpos, xquat) are recomputed. Other worlds are untouched.
+        kinematics (xpos, xquat) are recomputed. Other worlds are untouched. The fields derived from
+        body_mass are refreshed for every world.
         """
         self._reset_mask_t.copy_(mask)
         self._reset_qpos_t.copy_(qpos)
@@ -142,16 +142,12 @@ class BatchedSim:
             self._reset_qvel_t.zero_()
         else:
             self._reset_qvel_t.copy_(qvel)
-        self._run(self._reset)
+        self._run(self._reset_graph, self._masked_reset)
 
     def faults(self) -> torch.Tensor:
         """[N] bool: worlds whose buffers overflowed or whose state is not finite."""
         finite = torch.isfinite(self.qpos).all(dim=1) & torch.isfinite(self.qvel).all(dim=1)
         return (self._overflow != 0) | ~finite
-
-    def mass_changed(self) -> None:
-        """Call after writing body_mass or body_ipos: the next step refreshes the derived fields."""
-        self._mass_changed = True
 
     def _substeps(self) -> None:
         for _ in range(self.decimation):
@@ -160,6 +156,7 @@ class BatchedSim:
         mjw.kinematics(self.model, self.data)
 
     def _masked_reset(self) -> None:
+        mjw.set_const(self.model, self.data, groups=mjw.SetConstGroup.FIXED, restore=False)
         mjw.reset_data(self.model, self.data, reset=self._reset_mask)
         width = max(self.data.qpos.shape[1], self.data.qvel.shape[1])
         wp.launch(
@@ -170,39 +167,43 @@ class BatchedSim:
         )
         mjw.kinematics(self.model, self.data)
 
-    def _capture(self, fn: Callable[[], None]) -> Callable[[], None]:
-        """Run `fn` once (which compiles its kernels), record it as a graph, return its replay."""
-        with wp.ScopedDevice(self.device), self._streams:
+    def _capture(self, fn: Callable[[], None]) -> wp.Graph:
+        """Run `fn` once (which compiles its kernels), then record it as a graph. On CUDA both run on
+        a stream of their own (graphs cannot be captured on torch's legacy default stream), ordered
+        by a device synchronization: this happens once, at construction."""
+        with wp.ScopedDevice(self.device):
+            if self._cuda:
+                torch.cuda.synchronize(self.device)
             fn()
             with wp.ScopedCapture(force_module_load=False) as capture:
                 fn()
-        return functools.partial(wp.capture_launch, capture.graph)
+            if self._cuda:
+                wp.synchronize_device(self.device)
+        return capture.graph
 
-    def _run(self, fn: Callable[[], None]) -> None:
-        with wp.ScopedDevice(self.device), self._streams:
-            fn()
+    def _run(self, graph: wp.Graph | None, fn: Callable[[], None]) -> None:
+        """Replay `graph` (or call `fn` without one) on torch's current stream. Inside a capture of
+        that stream, launch the kernels themselves: a graph cannot be launched into another's capture."""
+        with wp.ScopedDevice(self.device):
+            if not self._cuda:
+                if graph is None:
+                    fn()
+                else:
+                    wp.capture_launch(graph)
+                return
+            stream = self._torch_stream()
+            with wp.ScopedStream(stream, sync_enter=False):
+                if graph is None or capturing():
+                    fn()
+                else:
+                    wp.capture_launch(graph, stream=stream)
 
-
-class _StreamSync:
-    """Orders Warp's work after torch's and torch's after Warp's, with events (no host sync).
-
-    Warp launches on its own CUDA stream, since graphs cannot be captured on torch's legacy default
-    stream. On the CPU there is nothing to order.
-    """
-
-    def __init__(self, device: str):
-        self._cuda = device.startswith("cuda")
-        if self._cuda:
-            self._warp = wp.get_stream(device)
-            self._torch = wp.stream_from_torch(torch.cuda.current_stream(device))
-
-    def __enter__(self) -> None:
-        if self._cuda:
-            self._warp.wait_stream(self._torch)
-
-    def __exit__(self, *exc) -> None:
-        if self._cuda:
-            self._torch.wait_stream(self._warp)
+    def _torch_stream(self) -> wp.Stream:
+        """Torch's current CUDA stream as a Warp stream (wrapped once per stream)."""
+        current = torch.cuda.current_stream(self.device)
+        if current.cuda_stream not in self._warp_streams:
+            self._warp_streams[current.cuda_stream] = wp.stream_from_torch(current)
+        return self._warp_streams[current.cuda_stream]
 
 
 def buffer_sizes(mjm: mujoco.MjModel, model: mjw.Model) -> tuple[int, int]:

@@ -32,8 +32,9 @@ class JointTargets:
         self.min_delay, self.max_delay = min_delay, max_delay
         self._generator = generator
         device = default_pos.device
-        self._history = default_pos.expand(max_delay + 1, num_envs, -1).clone()  # [k+1, N, nj] ring
-        self._newest = 0
+        # [k+1, N, nj]: the targets of this step and the k before it, newest first. Shifted in place
+        # (no Python-side index), so a captured step replays correctly.
+        self._history = default_pos.expand(max_delay + 1, num_envs, -1).clone()
         self._delay = torch.full((num_envs,), min_delay, dtype=torch.long, device=device)
         self._envs = torch.arange(num_envs, device=device)
 
@@ -42,14 +43,13 @@ class JointTargets:
         targets = self.default_pos + self.action_scale * actions
         if self.max_delay == 0:
             return targets
-        self._newest = (self._newest + 1) % (self.max_delay + 1)
-        self._history[self._newest] = targets
-        return self._history[(self._newest - self._delay) % (self.max_delay + 1), self._envs]
+        self._history.copy_(torch.cat([targets[None], self._history[:-1]]))
+        return self._history[self._delay, self._envs]
 
     def reset(self, mask: torch.Tensor) -> None:
         """Forget the queued targets of the envs in `mask` [N] and draw their new delays."""
-        self._history = torch.where(mask[None, :, None], self.default_pos, self._history)
+        self._history.copy_(torch.where(mask[None, :, None], self.default_pos, self._history))
         delay = torch.randint(
             self.min_delay, self.max_delay + 1, mask.shape, device=mask.device, generator=self._generator
         )
-        self._delay = torch.where(mask, delay, self._delay)
+        self._delay.copy_(torch.where(mask, delay, self._delay))

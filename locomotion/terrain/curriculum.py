@@ -28,7 +28,10 @@ def next_levels(
 
 
 class TerrainCurriculum:
-    """Each env's tile (level = row, column = type). Column i mod num_cols is fixed per env."""
+    """Each env's tile (level = row, column = type). Column i mod num_cols is fixed per env.
+
+    `level` and `column` are written in place, so a captured step keeps reading the live values.
+    """
 
     def __init__(
         self, terrain: Terrain, cfg: TerrainConfig, num_envs: int, device: str, generator: torch.Generator
@@ -61,7 +64,7 @@ class TerrainCurriculum:
             new = next_levels(self.level, distance, commanded, self.tile_size, self.num_levels, random_level)
         else:
             new = random_level  # spread uniformly over the levels
-        self.level = torch.where(mask, new, self.level)
+        self.level.copy_(torch.where(mask, new, self.level))
 
     def restore(self, levels: torch.Tensor) -> None:
         """Continue from saved levels. With another number of envs, each env draws one of the saved
@@ -69,15 +72,18 @@ class TerrainCurriculum:
         levels = levels.to(self.level.device)
         if len(levels) != len(self.level):
             levels = levels[self._random_levels(len(self.level), len(levels))]
-        self.level = levels
+        self.level.copy_(levels)
 
     def pin(self, level: torch.Tensor, column: torch.Tensor) -> None:
         """Fix every env's tile (for evaluation); levels no longer move."""
-        self.level, self.column, self.pinned = level, column, True
+        self.level.copy_(level)
+        self.column.copy_(column)
+        self.pinned = True
 
     def log(self) -> dict[str, torch.Tensor]:
         """Mean level and the share of envs on each level."""
-        shares = torch.bincount(self.level, minlength=self.num_levels).float() / len(self.level)
+        levels = torch.arange(self.num_levels, device=self.level.device)
+        shares = (self.level[:, None] == levels).float().mean(dim=0)  # [L]; bincount would sync
         return {"Curriculum/mean_level": self.level.float().mean()} | {
             f"Curriculum/level_{k}": share for k, share in enumerate(shares)
         }

@@ -88,7 +88,7 @@ def any_rank(flag: bool, device: str) -> bool:
 
 def global_moments(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Count, mean and (biased) variance over dim 0 of x [B, d] on every rank together."""
-    count = torch.tensor(float(x.shape[0]), device=x.device)
+    count = x.new_full((), x.shape[0])  # a fill, not a copy from the host: capturable
     mean, var = x.mean(0), x.var(0, unbiased=False)
     if not active():
         return count, mean, var

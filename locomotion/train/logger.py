@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io
 import math
 import sys
 import time
@@ -95,9 +93,49 @@ def truncate_metrics(run_dir: Path, last_iteration: int) -> None:
     path.write_text("".join(kept))
 
 
+def device_clock(device: str) -> float:
+    """The monotonic clock, read once the device has finished its queued work (one sync)."""
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
+    return time.monotonic()
+
+
+class EpisodeReturns:
+    """Every env's return and length so far in its episode and, summed on the device until `read()`,
+    the returns and lengths of the episodes that ended and the mean reward of each step."""
+
+    def __init__(self, num_envs: int, device: str):
+        self.returns = torch.zeros(num_envs, device=device)
+        self.lengths = torch.zeros(num_envs, device=device)
+        self._sums = torch.zeros(5, device=device)  # ended returns, ended lengths, ended, step rewards, steps
+
+    def step(self, rewards: torch.Tensor, done: torch.Tensor) -> None:
+        """Add one step's rewards [N]; `done` [N] ends episodes."""
+        self.returns += rewards
+        self.lengths += 1
+        ended = done.float()
+        one = torch.ones_like(ended[0])
+        self._sums += torch.stack(
+            [(self.returns * ended).sum(), (self.lengths * ended).sum(), ended.sum(), rewards.mean(), one]
+        )
+        self.returns.masked_fill_(done, 0.0)
+        self.lengths.masked_fill_(done, 0.0)
+
+    def read(self) -> dict[str, float]:
+        """`Train/mean_step_reward`, and `Train/mean_reward` and `Train/mean_episode_length` over the
+        episodes that ended (absent when none did), since the last call: one host copy."""
+        returns, lengths, ended, step_rewards, steps = self._sums.tolist()
+        self._sums.zero_()
+        means = {"Train/mean_step_reward": step_rewards / steps} if steps else {}
+        if ended:
+            means |= {"Train/mean_reward": returns / ended, "Train/mean_episode_length": lengths / ended}
+        return means
+
+
 class ProgressLogger(Logger):
-    """rsl_rl's logger, printing one progress line per iteration instead of its block, adding perf
-    scalars, stopping on a diverged learner, and raising `BudgetReached` when time is up."""
+    """rsl_rl's logger set-up (writer, code state), with our own per-iteration `log`: one progress
+    line instead of rsl_rl's block, scalars that were summed on the device during the iteration,
+    a stop on a diverged learner, and `BudgetReached` when time is up."""
 
     def __init__(self, *args, task_name: str, deadline: float | None, **kwargs):
         super().__init__(*args, **kwargs)
@@ -105,15 +143,9 @@ class ProgressLogger(Logger):
         self.deadline = deadline  # time.monotonic() at which to stop, or None
         self._interactive = sys.stdout.isatty()
         self._last_print = 0.0
-        self._reward_sum = torch.zeros((), device=self.device)
-        self._reward_steps = 0
+        self._mean_reward: float | None = None
 
-    def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, extras: dict, *args) -> None:
-        super().process_env_step(rewards, dones, extras, *args)
-        self._reward_sum += rewards.mean()  # a tensor: no host sync per step
-        self._reward_steps += 1
-
-    def log(
+    def log(  # type: ignore[override]  # our runner passes the iteration's scalars instead of rsl_rl's buffers
         self,
         it: int,
         start_it: int,
@@ -121,21 +153,33 @@ class ProgressLogger(Logger):
         collect_time: float,
         learn_time: float,
         loss_dict: dict,
-        **kwargs,
+        learning_rate: float,
+        action_std: torch.Tensor,
+        scalars: dict[str, float],
     ) -> None:
         bad = {k: v for k, v in loss_dict.items() if not math.isfinite(v)}
         if bad:
             raise LearnerDiverged(f"the learner diverged at iteration {it}: non-finite losses {bad}")
-        with contextlib.redirect_stdout(io.StringIO()):
-            super().log(it, start_it, total_it, collect_time, learn_time, loss_dict, **kwargs)
-        # Logged every iteration, unlike Train/mean_reward, which waits for episodes to end.
-        mean_step_reward = self._reward_sum / max(self._reward_steps, 1)
-        self._reward_sum, self._reward_steps = torch.zeros_like(self._reward_sum), 0
+        steps = self.cfg["num_steps_per_env"] * self.num_envs * self.gpu_world_size
+        self.tot_timesteps += steps
+        self.tot_time += collect_time + learn_time
+        self._mean_reward = scalars.get("Train/mean_reward", self._mean_reward)
         if self.writer is not None:  # rank 0 alone writes
-            steps = self.cfg["num_steps_per_env"] * self.num_envs * self.gpu_world_size
-            self.writer.add_scalar("Train/mean_step_reward", mean_step_reward.item(), it)
-            self.writer.add_scalar("Perf/steps_per_s", steps / (collect_time + learn_time), it)
-            self.writer.add_scalar("Perf/collection_steps_per_s", steps / collect_time, it)
+            scalars = (
+                scalars
+                | {f"Loss/{key}": value for key, value in loss_dict.items()}
+                | {
+                    "Loss/learning_rate": learning_rate,
+                    "Policy/mean_std": action_std.mean().item(),
+                    "Perf/total_fps": int(steps / (collect_time + learn_time)),
+                    "Perf/collection_time": collect_time,
+                    "Perf/learning_time": learn_time,
+                    "Perf/steps_per_s": steps / (collect_time + learn_time),
+                    "Perf/collection_steps_per_s": steps / collect_time,
+                }
+            )
+            for tag, value in scalars.items():
+                self.writer.add_scalar(tag, value, it)
             self.writer.end_iteration()
             self._print_progress(it, start_it, total_it, steps / (collect_time + learn_time))
         if any_rank(self.deadline is not None and time.monotonic() >= self.deadline, self.device):
@@ -152,7 +196,7 @@ class ProgressLogger(Logger):
             fraction = done / (total_it - start_it)
             position = f"it {it + 1}/{total_it}"
         bar = "#" * round(20 * fraction) + "." * (20 - round(20 * fraction))
-        reward = f"{sum(self.rewbuffer) / len(self.rewbuffer):8.2f}" if self.rewbuffer else "       -"
+        reward = f"{self._mean_reward:8.2f}" if self._mean_reward is not None else "       -"
         minutes, seconds = divmod(int(remaining), 60)
         line = (
             f"[{self.task_name}] {position} |{bar}| {steps_per_s / 1000:7.1f}k steps/s  "

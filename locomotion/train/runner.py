@@ -25,9 +25,16 @@ from locomotion.algos.offpolicy import OffPolicyRunner
 from locomotion.config import TaskConfig, save_config
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
+from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
 from locomotion.train.distributed import init_process_group, ranks
-from locomotion.train.logger import BudgetReached, ProgressLogger, truncate_metrics
+from locomotion.train.logger import (
+    BudgetReached,
+    EpisodeReturns,
+    ProgressLogger,
+    device_clock,
+    truncate_metrics,
+)
 from locomotion.train.ppo import rsl_rl_cfg
 from locomotion.train.vecenv import RslRlVecEnv
 from locomotion.typed import to_dict
@@ -48,6 +55,7 @@ class TrainRequest:
     minutes: float | None
     resume: bool = False
     algo: str = "ppo"  # ppo (rsl_rl), sac or td3
+    graph: bool = True  # replay each policy step as one CUDA graph (on CUDA); False: eager
 
 
 def checkpoint_meta(env: LocomotionEnv, algo: str) -> dict[str, Any]:
@@ -72,9 +80,18 @@ def checkpoint_meta(env: LocomotionEnv, algo: str) -> dict[str, Any]:
 
 
 class Runner(OnPolicyRunner):
-    """OnPolicyRunner whose checkpoints are atomic and self-describing, with our progress logger."""
+    """OnPolicyRunner whose checkpoints are atomic and self-describing, with our progress logger, and
+    whose rollout replays each policy step (act, env step, store) as one CUDA graph.
 
-    def __init__(self, env: RslRlVecEnv, run_dir: Path, device: str, deadline: float | None):
+    rsl_rl's own loop waits for the GPU at every step (its NaN check and episode bookkeeping read
+    values back to the host), so ours keeps those on the device and reads them once per iteration.
+    """
+
+    current_learning_iteration: int
+
+    def __init__(
+        self, env: RslRlVecEnv, run_dir: Path, device: str, deadline: float | None, graph: bool = True
+    ):
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks in full
             super().__init__(env, rsl_rl_cfg(env.env.cfg), log_dir=str(run_dir), device=device)
         self.meta = checkpoint_meta(env.env, "ppo")
@@ -91,6 +108,63 @@ class Runner(OnPolicyRunner):
             deadline=deadline,
         )
         self.add_git_repo_to_log(locomotion.__file__)
+        self.episodes = EpisodeReturns(env.num_envs, device)
+        self.obs = env.get_observations().clone()  # the policy's input, written in place every step
+        self._non_finite = torch.zeros((), dtype=torch.bool, device=device)
+        self.policy_step = CapturedStep(self._policy_step, device, [env.env.generator], enabled=graph)
+
+    def _policy_step(self) -> None:
+        """Act on `obs`, step every env, store the transition (with rsl_rl's timeout bootstrap)."""
+        actions = self.alg.act(self.obs)
+        obs, rewards, dones, extras = self.env.step(actions)
+        self.alg.process_env_step(obs, rewards, dones, extras)
+        self.episodes.step(rewards, dones)
+        finite = [torch.isfinite(rewards).all(), *(torch.isfinite(v).all() for v in obs.values())]
+        self._non_finite |= ~torch.stack(finite).all()
+        self.obs.update_(obs)
+
+    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
+        """rsl_rl's training loop: collect `num_steps_per_env` steps, compute returns, update, log,
+        checkpoint every `save_interval` iterations and after the last."""
+        if init_at_random_ep_len:  # spreads the time limits out
+            self.env.episode_length_buf = torch.randint_like(
+                self.env.episode_length_buf, high=int(self.env.max_episode_length)
+            )
+        self.obs.update_(self.env.get_observations())  # a resume reset the envs
+        self.alg.train_mode()
+        if self.is_distributed:
+            self.alg.broadcast_parameters()
+        self.logger.init_logging_writer()
+        start_it = self.current_learning_iteration
+        total_it = start_it + num_learning_iterations
+        for it in range(start_it, total_it):
+            start = device_clock(self.device)
+            with torch.inference_mode():
+                for _ in range(self.cfg["num_steps_per_env"]):
+                    self.policy_step()
+                self.alg.compute_returns(self.obs)
+            collected = device_clock(self.device)
+            loss_dict = self.alg.update()
+            learned = device_clock(self.device)
+            self.current_learning_iteration = it
+            if self._non_finite.item():
+                raise RuntimeError(f"the env returned non-finite observations or rewards at iteration {it}")
+            self.logger.log(
+                it=it,
+                start_it=start_it,
+                total_it=total_it,
+                collect_time=collected - start,
+                learn_time=learned - collected,
+                loss_dict=loss_dict,
+                learning_rate=self.alg.learning_rate,
+                action_std=self.alg.get_policy().output_std,
+                scalars=self.env.env.read_log() | self.episodes.read(),
+            )
+            if self.logger.writer is not None and it % self.cfg["save_interval"] == 0:
+                self.save(str(Path(self.logger.log_dir) / f"model_{it}.pt"))
+        if self.logger.writer is not None:
+            self.save(str(Path(self.logger.log_dir) / f"model_{self.current_learning_iteration}.pt"))
+            self.logger.stop_logging_writer()
 
     def _configure_multi_gpu(self) -> None:
         """rsl_rl's own multi-GPU setup (NCCL, one GPU per LOCAL_RANK) on CUDA. On the CPU, where
@@ -141,10 +215,10 @@ def train(request: TrainRequest) -> Path | None:
     deadline = time.monotonic() + 60 * request.minutes if request.minutes is not None else None
     runner: Runner | OffPolicyRunner
     if request.algo == "ppo":
-        runner = Runner(RslRlVecEnv(env), run_dir, env.device, deadline)
+        runner = Runner(RslRlVecEnv(env), run_dir, env.device, deadline, request.graph)
     else:  # stops at the deadline by itself; BudgetReached below is PPO's
         meta = checkpoint_meta(env, request.algo)
-        runner = OffPolicyRunner(env, request.algo, run_dir, deadline, meta)
+        runner = OffPolicyRunner(env, request.algo, run_dir, deadline, meta, request.graph)
     if request.resume:
         path = latest_checkpoint(run_dir)
         checkpoint = load_checkpoint(path, map_location=env.device)
@@ -166,6 +240,7 @@ def train(request: TrainRequest) -> Path | None:
             "num_envs": request.num_envs,  # per rank
             "world_size": where.world_size,
             "device": env.device,
+            "graph": request.graph and env.device.startswith("cuda"),
         }
         (run_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
 

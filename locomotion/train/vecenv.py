@@ -12,7 +12,8 @@ from locomotion.typed import to_dict
 
 class RslRlVecEnv(VecEnv):
     """rsl_rl's VecEnv over our env: dones = terminated | truncated, and extras["time_outs"] =
-    truncated, so that PPO bootstraps from the value at the time limit and not at a fall."""
+    truncated, so that PPO bootstraps from the value at the time limit and not at a fall. The env's
+    logs are read once per iteration (`LocomotionEnv.read_log`), not passed per step."""
 
     def __init__(self, env: LocomotionEnv):
         self.env = env
@@ -37,5 +38,5 @@ class RslRlVecEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         result = self.env.step(actions)
         dones = result.terminated | result.truncated
-        extras = {"time_outs": result.truncated, "log": result.log}
+        extras = {"time_outs": result.truncated}
         return result.obs, result.reward, dones, extras

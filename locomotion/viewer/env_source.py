@@ -28,7 +28,7 @@ class EnvSource:
         self.scene_xml = env.sim.scene.xml
         self.policy_dt = env.step_dt
         self.num_robots = env.num_envs
-        self.reward_names = list(env.rewards.last)
+        self.reward_names = list(env.rewards.names)
         self.foot_names = list(env.sim.scene.robot.feet)
         self.command_ranges = env.commands.ranges.cpu().numpy().copy()
         self.terrain_heights = env.terrain_record()[0]

@@ -52,8 +52,12 @@ def test_heading_mode_steers_the_yaw_rate_toward_the_heading():
     torch.testing.assert_close(commands.value[:3, 2], expected)
 
 
-def test_curriculum_widens_vx_up_to_its_maximum():
+def test_curriculum_widens_vx_when_told_up_to_its_maximum():
     commands = make(lin_vel_x=(-1.0, 1.0), curriculum=CommandCurriculumConfig(True, (-1.2, 1.5), 0.25, 0.8))
+    commands.widen(torch.tensor(False))
+    torch.testing.assert_close(commands.ranges[0], torch.tensor([-1.0, 1.0]))
+    commands.widen(torch.tensor(True))  # one step of 0.25 at both ends; the low end stops at -1.2
+    torch.testing.assert_close(commands.ranges[0], torch.tensor([-1.2, 1.25]))
     for _ in range(5):
-        commands.widen()
+        commands.widen(torch.tensor(True))
     torch.testing.assert_close(commands.ranges[0], torch.tensor([-1.2, 1.5]))

@@ -80,6 +80,7 @@ def test_base_velocities_are_in_the_base_frame(go1_env):
 def test_timeout_truncates_and_fall_terminates(go1_env):
     env = go1_env
     env.reset()
+    env.read_log()  # forget the episodes of earlier tests
     env.episode_length[0] = env.max_episode_steps - 1  # env 0 reaches its time limit this step
     qpos = env.sim.qpos.clone()
     qpos[1, 2] = 0.05  # env 1: base on the ground, upside down
@@ -89,7 +90,11 @@ def test_timeout_truncates_and_fall_terminates(go1_env):
     assert result.truncated.tolist() == [True, False, False, False]
     assert result.terminated.tolist() == [False, True, False, False]
     assert env.episode_length[:2].tolist() == [0, 0]  # both started new episodes
-    assert "Episode_Termination/fall_contact" in result.log
+    # Two episodes ended, one by a fall (the base on the ground, upside down), one by the time limit.
+    log = env.read_log()
+    assert log["Episode_Termination/fall_contact"] == 0.5
+    assert log["Episode_Termination/bad_orientation"] == 0.5
+    assert env.read_log().keys().isdisjoint(log.keys() - {"Perf/nan_resets"})  # read once
 
 
 def test_faulted_world_is_reset_counted_and_never_learned_from(go1_env):
@@ -102,7 +107,7 @@ def test_faulted_world_is_reset_counted_and_never_learned_from(go1_env):
     assert result.reward[2] == 0.0
     assert all(torch.isfinite(obs).all() for obs in result.obs.values())
     assert torch.isfinite(env.sim.qpos).all()
-    assert int(result.log["Perf/nan_resets"]) == before + 1
+    assert env.read_log()["Perf/nan_resets"] == before + 1
 
 
 def test_held_commands_stay_until_released(go1_env):

@@ -102,7 +102,8 @@ def test_base_mass_differs_per_world_and_loads_the_feet(go1_scene, device):
     base = go1_scene.base_body
     nominal = go1_scene.model.body_mass.sum()
     sim.body_mass[1, base] += 3.0
-    sim.mass_changed()
+    home = torch.tensor(go1_scene.home_qpos, dtype=torch.float32, device=device).repeat(2, 1)
+    sim.reset(torch.ones(2, dtype=torch.bool, device=device), home)  # refreshes the derived fields
     sim.ctrl.copy_(torch.tensor(go1_scene.joints.default_pos, dtype=torch.float32).expand(2, -1))
     for _ in range(100):
         sim.step()

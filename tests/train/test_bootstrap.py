@@ -5,12 +5,13 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import pytest
+import rsl_rl.algorithms
 import torch
-from rsl_rl.algorithms import PPO
 from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
+import locomotion.train.ppo
 from locomotion.env.env import StepResult
 from locomotion.train.vecenv import RslRlVecEnv
 
@@ -33,11 +34,12 @@ class ScriptedEnv(SimpleNamespace):
             reward=torch.ones(2),
             terminated=torch.tensor([False, end]),
             truncated=torch.tensor([end, False]),
-            log={},
         )
 
 
-def test_gae_bootstraps_timeouts_but_not_terminations():
+# rsl_rl's PPO, and ours, which writes the rollout at a position held on the device
+@pytest.mark.parametrize("PPO", [rsl_rl.algorithms.PPO, locomotion.train.ppo.PPO])
+def test_gae_bootstraps_timeouts_but_not_terminations(PPO):
     vecenv = RslRlVecEnv(ScriptedEnv())
     obs = vecenv.get_observations()
     groups = {"actor": ["policy"], "critic": ["policy"]}
@@ -62,8 +64,9 @@ def test_gae_bootstraps_timeouts_but_not_terminations():
     #   A₂ = 0.9;  A₁ = 1 − 1 = 0;  A₀ = 0.9 + γλ·0 = 0.9
     # Returns R = A + V.
     expected = torch.tensor([[2.548, 1.9], [1.9, 1.0], [1.9, 1.9]])
-    torch.testing.assert_close(storage.returns[:, :, 0], expected, rtol=0, atol=1e-5)
-    assert storage.dones[1, :, 0].tolist() == [1, 1]
+    torch.testing.assert_close(ppo.storage.returns[:, :, 0], expected, rtol=0, atol=1e-5)
+    assert ppo.storage.dones[1, :, 0].tolist() == [1, 1]
+    torch.testing.assert_close(ppo.storage.rewards[:, :, 0], torch.tensor([[1.0, 1], [1.9, 1], [1, 1]]))
 
 
 @pytest.mark.parametrize("end", ["terminated", "truncated"])

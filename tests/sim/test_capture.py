@@ -1,0 +1,123 @@
+"""CapturedStep on CUDA: the env step replayed from one CUDA graph gives what eager stepping gives, and
+neither it nor the training rollout waits for the GPU. (The CPU has no CUDA graphs; there the
+replay semantics are checked exactly by tests/env/test_graph_safety.py.)"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+import warp as wp
+
+from locomotion.env.env import LocomotionEnv
+from locomotion.sim.capture import CapturedStep
+from locomotion.train.runner import Runner
+from locomotion.train.vecenv import RslRlVecEnv
+from tests.env.test_graph_safety import busy
+
+cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graphs need a GPU")
+NUM_ENVS = 64
+STEPS = 200
+
+
+def test_on_the_cpu_every_call_is_eager():
+    calls = []
+    step = CapturedStep(lambda: calls.append(1), "cpu")
+    for _ in range(4):
+        step()
+    assert len(calls) == 4 and not step.captured
+
+
+def _tensors(obj, path="", seen=None):
+    """Every tensor reachable from `obj` through attributes, dicts, lists and tuples, by path."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return {}
+    seen.add(id(obj))
+    if isinstance(obj, torch.Tensor):
+        return {path: obj}
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, list | tuple):
+        items = enumerate(obj)
+    elif hasattr(obj, "__dict__") and type(obj).__module__.startswith("locomotion"):
+        items = vars(obj).items()
+    else:
+        return {}
+    found = {}
+    for key, value in items:
+        found |= _tensors(value, f"{path}.{key}", seen)
+    return found
+
+
+def _copy_sim_data(src, dst) -> None:
+    """Every Warp array of one mujoco_warp Data (nested structs too) into another's."""
+    for field in dataclasses.fields(src):
+        value = getattr(src, field.name)
+        if isinstance(value, wp.array):
+            wp.copy(getattr(dst, field.name), value)
+        elif dataclasses.is_dataclass(value):
+            _copy_sim_data(value, getattr(dst, field.name))
+
+
+def copy_state(src: LocomotionEnv, dst: LocomotionEnv) -> None:
+    """Make `dst` (built from the same config) continue exactly where `src` is: physics, env
+    tensors and random generator, all written in place."""
+    _copy_sim_data(src.sim.data, dst.sim.data)
+    dst_tensors = _tensors(dst)
+    for path, tensor in _tensors(src).items():
+        dst_tensors[path].copy_(tensor)
+    dst.generator.set_state(src.generator.get_state())
+
+
+@cuda
+def test_captured_env_step_matches_eager_from_the_same_state():
+    """Each step starts both envs from the same state; the graph's step must then give the eager
+    step's observations, rewards, resets and next state (up to the GPU contact solver's float-sum
+    order, which differs between any two runs)."""
+    task = busy("go1-flat")
+    eager = LocomotionEnv(task, NUM_ENVS, device="cuda", seed=3)
+    graphed = LocomotionEnv(task, NUM_ENVS, device="cuda", seed=3)
+    action = torch.zeros(NUM_ENVS, eager.num_actions, device="cuda")
+    step = CapturedStep(lambda: graphed.step(action), "cuda", [graphed.generator])
+    generator = torch.Generator(device="cuda").manual_seed(0)
+    dones = 0
+    for t in range(STEPS):
+        action.copy_(3 * torch.randn(action.shape, device="cuda", generator=generator))
+        copy_state(eager, graphed)
+        expected = eager.step(action)
+        got = step()
+        assert step.captured == (t >= 2)
+        for group, obs in expected.obs.items():
+            torch.testing.assert_close(got.obs[group], obs, atol=1e-3, rtol=1e-3, msg=f"{group} at {t}")
+        torch.testing.assert_close(got.reward, expected.reward, atol=1e-4, rtol=1e-3, msg=f"reward at {t}")
+        assert torch.equal(got.terminated, expected.terminated), t
+        assert torch.equal(got.truncated, expected.truncated), t
+        torch.testing.assert_close(graphed.sim.qpos, eager.sim.qpos, atol=1e-4, rtol=0, msg=f"qpos at {t}")
+        dones += int((expected.terminated | expected.truncated).sum())
+    assert step.captured and dones > NUM_ENVS  # the graph replayed resets as well as steps
+
+
+@cuda
+@pytest.mark.parametrize("graph", [True, False])
+def test_rollouts_and_env_steps_never_sync_the_host(graph, tmp_path):
+    env = LocomotionEnv(busy("go1-flat"), NUM_ENVS, device="cuda", seed=0)
+    runner = Runner(RslRlVecEnv(env), tmp_path, "cuda:0", deadline=None, graph=graph)
+    steps_per_rollout = runner.cfg["num_steps_per_env"]
+    actions = torch.zeros(NUM_ENVS, env.num_actions, device="cuda")
+    with torch.inference_mode():
+        for _ in range(3):  # warm-up calls (lazily made buffers) and, with a graph, its capture
+            runner.policy_step()
+        torch.cuda.synchronize()
+        torch.cuda.set_sync_debug_mode("error")
+        try:
+            for _ in range(100):
+                env.step(actions)
+            for _ in range(4):
+                runner.alg.storage.clear()
+                for _ in range(steps_per_rollout):
+                    runner.policy_step()
+        finally:
+            torch.cuda.set_sync_debug_mode("default")
+    assert runner.policy_step.captured == graph

@@ -1,0 +1,75 @@
+"""The training loops' collection steps, replayed as a CUDA graph replays them (emulated on the CPU,
+see tests/graph_replay.py), collect exactly what eager collection collects, through updates of the
+networks and their observation normalizers between rollouts."""
+
+from __future__ import annotations
+
+import torch
+
+import locomotion.algos.offpolicy
+import locomotion.train.runner
+from locomotion.algos.offpolicy import OffPolicyRunner
+from locomotion.config import load_task
+from locomotion.env.env import LocomotionEnv
+from locomotion.train.runner import Runner, checkpoint_meta
+from locomotion.train.vecenv import RslRlVecEnv
+from tests.algos.test_offpolicy import small
+from tests.env.test_graph_safety import busy
+from tests.graph_replay import EmulatedStep
+
+NUM_ENVS = 6
+ROLLOUTS = 3
+
+
+def ppo_rollouts(tmp_path, graph: bool) -> tuple[list[dict[str, torch.Tensor]], dict]:
+    """Three rollouts of PPO with an update after each; what the storage held after each."""
+    torch.manual_seed(0)  # the networks, and the actions they sample
+    env = LocomotionEnv(busy("go1-flat"), NUM_ENVS, device="cpu", seed=3)
+    runner = Runner(RslRlVecEnv(env), tmp_path, "cpu", deadline=None, graph=graph)
+    storage = runner.alg.storage
+    held = []
+    for _ in range(ROLLOUTS):
+        with torch.inference_mode():
+            for _ in range(runner.cfg["num_steps_per_env"]):
+                runner.policy_step()
+            runner.alg.compute_returns(runner.obs)
+        fields = ("actions", "rewards", "dones", "values", "actions_log_prob", "returns")
+        held.append(
+            {name: getattr(storage, name).clone() for name in fields}
+            | {f"obs/{group}": obs.clone() for group, obs in storage.observations.items()}
+        )
+        runner.alg.update()
+    assert runner.policy_step.captured == graph
+    return held, env.read_log() | runner.episodes.read()
+
+
+def test_ppo_rollouts_replayed_from_a_graph_equal_eager_ones(tmp_path, monkeypatch):
+    eager, eager_log = ppo_rollouts(tmp_path / "eager", graph=False)
+    monkeypatch.setattr(locomotion.train.runner, "CapturedStep", EmulatedStep)
+    replayed, replayed_log = ppo_rollouts(tmp_path / "replayed", graph=True)
+    for k, (expected, got) in enumerate(zip(eager, replayed, strict=True)):
+        for name, value in expected.items():
+            torch.testing.assert_close(got[name], value, rtol=0, atol=0, msg=f"{name} of rollout {k}")
+    assert replayed_log == eager_log
+
+
+def td3_iterations(tmp_path, graph: bool) -> tuple[list[dict[str, float]], torch.Tensor]:
+    """Four TD3 iterations (collection, then updates): their logged scalars and the last actor layer."""
+    torch.manual_seed(0)
+    env = LocomotionEnv(load_task("go1-flat", small("td3")), NUM_ENVS, device="cpu", seed=3)
+    runner = OffPolicyRunner(env, "td3", tmp_path, None, checkpoint_meta(env, "td3"), graph=graph)
+    logs = [runner._iteration(it, writer=None) for it in range(4)]
+    assert runner.collect_step.captured == graph
+    for log in logs:  # the timings differ from run to run
+        for key in [k for k in log if k.startswith("Perf/") and k != "Perf/nan_resets"]:
+            del log[key]
+    return logs, runner.algo.actor.net[-1].weight.detach().clone()
+
+
+def test_td3_collection_replayed_from_a_graph_equals_eager_collection(tmp_path, monkeypatch):
+    eager_logs, eager_weights = td3_iterations(tmp_path / "eager", graph=False)
+    monkeypatch.setattr(locomotion.algos.offpolicy, "CapturedStep", EmulatedStep)
+    replayed_logs, replayed_weights = td3_iterations(tmp_path / "replayed", graph=True)
+    assert replayed_logs == eager_logs
+    assert "Loss/critic" in eager_logs[-1]  # the buffer filled and the learner updated from it
+    torch.testing.assert_close(replayed_weights, eager_weights, rtol=0, atol=0)
