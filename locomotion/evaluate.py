@@ -14,6 +14,7 @@ from typing import Any
 import torch
 
 from locomotion.config import TaskConfig, for_play
+from locomotion.deploy import command_label, format_table
 from locomotion.env.env import LocomotionEnv, StepResult
 from locomotion.errors import UserInputError
 from locomotion.plots import save_heatmaps
@@ -67,6 +68,7 @@ class TrackingMetrics:
             "yaw_rate_error": (self.yaw_error[envs].sum() / samples).item(),
             "fall_rate": (~self.up[envs]).float().mean().item(),
             "mean_episode_length_s": (self.steps_up[envs].mean() * self.env.step_dt).item(),
+            "distance_m": self.distance()[envs].mean().item(),
         }
 
 
@@ -140,19 +142,10 @@ def evaluate(env: LocomotionEnv, checkpoint: Path) -> EvalReport:
 
 
 def format_report(report: EvalReport) -> str:
-    lines = [
-        f"eval {report.task}  checkpoint {report.checkpoint}  envs {report.num_envs}  seed {report.seed}",
-        f"{'command (vx, vy, wz)':>24}  {'lin-vel err m/s':>15}  {'yaw err rad/s':>13}  "
-        f"{'falls':>6}  {'episode s':>9}",
-    ]
-    rows = [(f"({r['vx']:+.1f}, {r['vy']:+.1f}, {r['wz']:+.1f})", r) for r in report.per_command]
-    rows.append(("all", report.overall))
-    for label, r in rows:
-        lines.append(
-            f"{label:>24}  {r['lin_vel_error']:15.3f}  {r['yaw_rate_error']:13.3f}  "
-            f"{100 * r['fall_rate']:5.1f}%  {r['mean_episode_length_s']:9.2f}"
-        )
-    return "\n".join(lines)
+    """The tracking table, as `locomotion sim2sim` prints it too (`deploy.format_table`)."""
+    title = f"eval {report.task}  checkpoint {report.checkpoint}  envs {report.num_envs}  seed {report.seed}"
+    rows = [(command_label((r["vx"], r["vy"], r["wz"])), r) for r in report.per_command]
+    return format_table(title, [*rows, ("all", report.overall)])
 
 
 def terrain_matrix(
@@ -195,7 +188,6 @@ def terrain_matrix(
                 "type": name,
                 "level": lv,
                 "success_rate": success[envs].float().mean().item(),
-                "distance_m": distance[envs].mean().item(),
                 **metrics.summary(envs),
             }
         )
