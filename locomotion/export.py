@@ -1,9 +1,13 @@
-"""`export`: a checkpoint's policy as ONNX and TorchScript, with its observation layout as metadata.
+"""`export`: a checkpoint's policy as a deployable folder.
 
-Both files map `obs` [B, d] (the `policy` group, flattened, newest history frame last) to `actions`
-[B, nj]; the PD target is q* = default_joint_pos + action_scale · actions. The metadata (ONNX
-metadata_props; TorchScript extra file `metadata.json`) holds the layout, joint names, default pose,
-action scale and policy period, so a robot-side runner needs nothing else.
+  policy.onnx  obs [B, d] -> actions [B, nj] (the `policy` group, flattened, oldest history frame
+               first; an observation normalizer is inside the graph); metadata_props hold policy.json
+               under `locomotion_policy` and its `schema_version`
+  policy.json  the `PolicySpec` (`locomotion/deploy.py`): robot and compiled MJCF, PD law and gains,
+               timing, every observation term's definition, commands, falls, start state
+  policy.pt2   the same network as a `torch.export` program, with policy.json as an extra file
+
+`locomotion/deploy.py` runs such a folder in plain MuJoCo (`locomotion sim2sim`).
 """
 
 from __future__ import annotations
@@ -15,63 +19,56 @@ import onnx
 import torch
 from tensordict import TensorDict
 
+from locomotion.deploy import PolicySpec, spec_json
 from locomotion.errors import UserInputError
 from locomotion.policy import build_actor
+from locomotion.policy_spec import ONNX_FILE, checkpoint_spec
 from locomotion.train.checkpoint import load_checkpoint
 
-
-def export_metadata(meta: dict) -> dict[str, str]:
-    return {
-        "task": meta["task"],
-        "algo": meta["algo"],
-        "obs_layout": json.dumps(json.loads(meta["obs_layout"])["policy"]),
-        "obs_history": str(json.loads(meta["obs_history"])["policy"]),
-        "joint_names": json.dumps(meta["joint_names"]),
-        "default_joint_pos": json.dumps(meta["default_joint_pos"]),
-        "action_scale": str(meta["action_scale"]),
-        "policy_dt": str(meta["policy_dt"]),
-    }
+EXPORTED = (ONNX_FILE, "policy.json", "policy.pt2")  # the files `export` writes
+METADATA_KEY = "locomotion_policy"  # the ONNX metadata entry holding policy.json
 
 
-EXPORTED = ("policy.onnx", "policy.pt")  # the files `export` writes
-
-
-def export(checkpoint_path: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
-    """Write `policy.onnx` and `policy.pt` into `out_dir` (default: beside the checkpoint)."""
+def export(checkpoint_path: Path, out_dir: Path | None = None) -> list[Path]:
+    """Write policy.onnx, policy.json and policy.pt2 into `out_dir` (default: beside the checkpoint)."""
     checkpoint = load_checkpoint(checkpoint_path)
-    meta = checkpoint["meta"]
     out_dir = out_dir or checkpoint_path.parent
-    for name in EXPORTED:
-        if (out_dir / name).resolve() == checkpoint_path.resolve():
+    paths = [out_dir / name for name in EXPORTED]
+    for path in paths:
+        if path.resolve() == checkpoint_path.resolve():
             raise UserInputError(
                 f"export would overwrite its checkpoint {checkpoint_path}; give another --out"
             )
+    spec = checkpoint_spec(checkpoint["meta"])
+    if "file=" in spec.robot.mjcf:
+        print(f"note: robot {spec.robot.name!r}'s MJCF loads files (meshes, textures); copy them beside it")
+    actor = build_actor(checkpoint, _dummy_obs(checkpoint["meta"]), num_actions=len(spec.joints))
+    network = actor.as_onnx(verbose=False).eval()  # a plain module: obs [B, d] -> actions [B, nj]
+    text = spec_json(spec)
     out_dir.mkdir(parents=True, exist_ok=True)
-    obs = _dummy_obs(meta)
-    actor = build_actor(checkpoint, obs, num_actions=len(meta["joint_names"]))
-    metadata = export_metadata(meta)
+    _write_onnx(network, spec, text, paths[0])
+    paths[1].write_text(text, encoding="utf-8")
+    example = torch.zeros(2, spec.observations.size)  # a batch of 2: torch.export specializes 1
+    program = torch.export.export(network, (example,), dynamic_shapes=({0: torch.export.Dim("batch")},))
+    torch.export.save(program, paths[2], extra_files={"policy.json": text})
+    return paths
 
-    onnx_path = out_dir / EXPORTED[0]
-    onnx_model = actor.as_onnx(verbose=False).eval()
+
+def _write_onnx(network: torch.nn.Module, spec: PolicySpec, text: str, path: Path) -> None:
     torch.onnx.export(
-        onnx_model,
-        onnx_model.get_dummy_inputs(),
-        str(onnx_path),
+        network,
+        (torch.zeros(1, spec.observations.size),),
+        str(path),
         input_names=["obs"],
         output_names=["actions"],
         dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}},
         opset_version=18,
         dynamo=False,
     )
-    model = onnx.load(str(onnx_path))
-    for key, value in metadata.items():
-        model.metadata_props.add(key=key, value=value)
-    onnx.save(model, str(onnx_path))
-
-    jit_path = out_dir / EXPORTED[1]
-    scripted = torch.jit.script(actor.as_jit().eval())
-    torch.jit.save(scripted, str(jit_path), _extra_files={"metadata.json": json.dumps(metadata)})
-    return onnx_path, jit_path
+    model = onnx.load(str(path))
+    model.metadata_props.add(key=METADATA_KEY, value=text)
+    model.metadata_props.add(key="schema_version", value=str(spec.schema_version))
+    onnx.save(model, str(path))
 
 
 def _dummy_obs(meta: dict) -> TensorDict:

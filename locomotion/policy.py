@@ -16,6 +16,7 @@ from locomotion.algos import ALGORITHMS
 from locomotion.algos.common import PlayPolicy, TanhPolicy
 from locomotion.config import config_from_dict
 from locomotion.errors import UserInputError
+from locomotion.policy_spec import check_fits, checkpoint_spec, env_spec
 from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.ppo import actor_cfg, obs_groups
 
@@ -71,21 +72,11 @@ def _load(actor: Module, checkpoint: dict[str, Any]) -> Module:
 def load_policy(path: Path, env: LocomotionEnv) -> Policy:
     """A deterministic policy obs -> actions [N, nj] for `env` from the checkpoint at `path`.
 
-    The checkpoint must drive the same joints and read the same policy observations as `env`."""
+    The checkpoint's `PolicySpec` must fit the env's: the same joints, observation terms (sizes, scales,
+    clips, history), action scale and policy period."""
     checkpoint = load_checkpoint(path)
-    meta = checkpoint["meta"]
-    joints = list(env.sim.scene.joints.names)
-    if meta["joint_names"] != joints:
-        raise UserInputError(
-            f"The checkpoint's policy ({meta['task']}) drives joints {meta['joint_names'][:3]}..., "
-            f"this task's robot has {joints[:3]}..."
-        )
-    layout = [(t["name"], t["size"]) for t in json.loads(meta["obs_layout"])["policy"]]
-    expected = [(s.name, s.size) for s in env.observations.layout["policy"]]
-    if layout != expected:
-        raise UserInputError(
-            f"The checkpoint's policy reads observations {layout}, this task gives {expected}"
-        )
+    algo = checkpoint["meta"]["algo"]
+    check_fits(checkpoint_spec(checkpoint["meta"]), env_spec(env, algo))
     actor = build_actor(checkpoint, env.obs, env.num_actions).to(env.device)
 
     def policy(observations: TensorDict) -> torch.Tensor:

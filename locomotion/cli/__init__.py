@@ -9,12 +9,12 @@ import argparse
 import sys
 from typing import NoReturn
 
-from locomotion.cli import ablate, bench, evaluate, export, listing, play, replay, terrain, train
+from locomotion.cli import ablate, bench, evaluate, export, listing, play, replay, sim2sim, terrain, train
 from locomotion.errors import DeviceError, UserInputError
 from locomotion.train.logger import LearnerDiverged
 
 EXIT_BAD_INPUT = 2
-COMMANDS = (listing, train, play, replay, evaluate, export, terrain, ablate, bench)
+COMMANDS = (listing, train, play, replay, evaluate, export, sim2sim, terrain, ablate, bench)
 
 
 class OneLineErrorParser(argparse.ArgumentParser):

@@ -1,4 +1,4 @@
-"""`locomotion export`: ONNX and TorchScript policies from a checkpoint."""
+"""`locomotion export`: a checkpoint's policy as a deployable folder: policy.onnx, .json and .pt2."""
 
 from __future__ import annotations
 
@@ -11,7 +11,11 @@ from locomotion.export import export
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "export", help="write policy.onnx and policy.pt from a checkpoint", formatter_class=formatter()
+        "export",
+        help="write policy.onnx, policy.json and policy.pt2 from a checkpoint",
+        formatter_class=formatter(),
+        description="policy.json describes everything a runtime needs besides the network: robot and "
+        "MJCF, PD gains, timing, observation terms, commands. `locomotion sim2sim` runs the folder.",
     )
     p.add_argument("checkpoint", type=Path, help="model_<i>.pt")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: beside the checkpoint)")
@@ -21,6 +25,5 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> None:
     if args.out is not None:
         check_output_dir(args.out)
-    onnx_path, jit_path = export(args.checkpoint, args.out)
-    print(f"wrote {onnx_path}")
-    print(f"wrote {jit_path}")
+    for path in export(args.checkpoint, args.out):
+        print(f"wrote {path}")

@@ -45,8 +45,8 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, An
         raise UserInputError(f"{path} is a directory; give a checkpoint file (model_<iteration>.pt)")
     if not path.is_file():
         raise UserInputError(f"Checkpoint not found: {path}")
-    if _is_torchscript(path):
-        raise UserInputError(f"{path} is an exported TorchScript policy, not a training checkpoint")
+    if _is_exported(path):
+        raise UserInputError(f"{path} is an exported policy, not a training checkpoint")
     try:
         checkpoint = torch.load(path, map_location=map_location, weights_only=True)
     except Exception:  # unpickling errors come in many types, and torch's texts suggest unsafe loading
@@ -59,12 +59,13 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, An
     return checkpoint
 
 
-def _is_torchscript(path: Path) -> bool:
-    """torch.jit.save writes a zip archive holding `<name>/code/`; torch.save's has no code."""
+def _is_exported(path: Path) -> bool:
+    """A zip archive of an exported program: torch.export's holds `<name>/archive_format`, an older
+    TorchScript export `<name>/code/`; torch.save's holds neither."""
     if not zipfile.is_zipfile(path):
         return False
     with zipfile.ZipFile(path) as archive:
-        return any("/code/" in name for name in archive.namelist())
+        return any(name.endswith("/archive_format") or "/code/" in name for name in archive.namelist())
 
 
 def latest_checkpoint(run_dir: Path) -> Path:
