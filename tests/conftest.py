@@ -2,15 +2,23 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
 
+import mujoco
+import numpy as np
 import pytest
 import torch
 
+from locomotion import deploy
+from locomotion.config import config_from_dict, for_play
+from locomotion.env.env import LocomotionEnv
+from locomotion.policy import bundled_policy, load_policy
 from locomotion.robot import load_robot
 from locomotion.sim.scene import Scene, build_scene
+from locomotion.train.checkpoint import load_checkpoint
 
 
 @pytest.fixture(scope="session")
@@ -58,3 +66,39 @@ def trained_run(tmp_path_factory) -> Path:
     )
     assert result.returncode == 0, result.stderr
     return run_dir
+
+
+@pytest.fixture(scope="session")
+def go1_export(tmp_path_factory) -> Path:
+    """The bundled go1-flat policy, exported as a user exports it."""
+    out = tmp_path_factory.mktemp("export") / "go1-flat"
+    result = run_cli("export", bundled_policy("go1-flat"), "--out", out)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def assert_runner_matches_env(checkpoint: Path, export_dir: Path, steps: int = 100) -> None:
+    """For one world and `steps` policy steps of the env (the checkpoint's task, as played), the
+    runner's observation of the same state (qpos, qvel, last action, command) equals the env's, and
+    its ONNX actions for it equal the torch policy's."""
+    task = config_from_dict(json.loads(load_checkpoint(checkpoint)["meta"]["config"]))
+    env = LocomotionEnv(for_play(task), 1, device="cpu")
+    policy = load_policy(checkpoint, env)
+    controller = deploy.load_export(export_dir)
+    model = controller.scene.model
+    data = mujoco.MjData(model)
+    for step in range(steps):
+        data.qpos[:], data.qvel[:] = env.sim.qpos[0].numpy(), env.sim.qvel[0].numpy()
+        mujoco.mj_forward(model, data)
+        controller.last_action = env.actions[0].numpy()
+        obs = controller.observe(data, env.commands.value[0].numpy())
+        np.testing.assert_allclose(
+            obs, env.obs["policy"][0].numpy(), rtol=0, atol=1e-5, err_msg=f"step {step}"
+        )
+        actions = policy(env.obs)
+        np.testing.assert_allclose(
+            controller.act(obs), actions[0].numpy(), rtol=0, atol=1e-5, err_msg=f"step {step}"
+        )
+        result = env.step(actions)
+        if bool(result.terminated[0] | result.truncated[0]):
+            controller.reset()  # the env started a new episode: a fresh history

@@ -15,6 +15,7 @@ from tensordict import TensorDict
 
 from locomotion.algos.offpolicy import Means, OffPolicyRunner, check_config
 from locomotion.config import SACConfig, TD3Config, load_task
+from locomotion.deploy import read_spec
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 from locomotion.policy import build_actor
@@ -22,7 +23,7 @@ from locomotion.rollout import Rollout
 from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.logger import LearnerDiverged
 from locomotion.train.runner import TrainRequest, checkpoint_meta, train
-from tests.conftest import run_cli
+from tests.conftest import assert_runner_matches_env, run_cli
 
 # Small networks and batches for the CPU; 4 env steps and 4 updates per iteration.
 SMALL = (
@@ -129,7 +130,8 @@ def test_export_matches_the_torch_policy(offpolicy_run, tmp_path):
     result = run_cli("export", run_dir / "model_1.pt", "--out", tmp_path)
     assert result.returncode == 0, result.stderr
     metadata = {p.key: p.value for p in onnx.load(tmp_path / "policy.onnx").metadata_props}
-    assert metadata["algo"] == algo
+    spec = read_spec(metadata["locomotion_policy"])
+    assert spec.algo == algo and spec.actions.bound == 2.0 and spec.observations.normalizer == "in_graph"
     checkpoint = load_checkpoint(run_dir / "model_1.pt")
     layout = json.loads(checkpoint["meta"]["obs_layout"])
     sizes = {group: sum(t["size"] for t in terms) for group, terms in layout.items()}
@@ -142,8 +144,9 @@ def test_export_matches_the_torch_policy(offpolicy_run, tmp_path):
     session = onnxruntime.InferenceSession(str(tmp_path / "policy.onnx"))
     (actions,) = session.run(["actions"], {"obs": obs.numpy()})
     np.testing.assert_allclose(actions, expected, rtol=1e-4, atol=1e-5)
-    scripted = torch.jit.load(tmp_path / "policy.pt")
-    np.testing.assert_allclose(scripted(obs).detach().numpy(), expected, rtol=1e-5, atol=1e-6)
+    program = torch.export.load(tmp_path / "policy.pt2").module()
+    np.testing.assert_allclose(program(obs).detach().numpy(), expected, rtol=1e-5, atol=1e-6)
+    assert_runner_matches_env(run_dir / "model_1.pt", tmp_path)
 
 
 def _adam_steps(state: dict) -> float:

@@ -8,7 +8,9 @@ import numpy as np
 import onnx
 import onnxruntime
 import torch
+from tensordict import TensorDict
 
+from locomotion.deploy import read_spec
 from locomotion.policy import build_actor
 from locomotion.rollout import Rollout
 from locomotion.train.checkpoint import load_checkpoint
@@ -75,27 +77,31 @@ def test_eval_prints_a_table_and_writes_json(trained_run, tmp_path):
         out,
     )
     assert result.returncode == 0, result.stderr
-    assert "lin-vel err" in result.stdout and "all" in result.stdout
+    assert "lin-vel err" in result.stdout and "distance m" in result.stdout and "all" in result.stdout
     report = json.loads(out.read_text())
     assert report["num_envs"] == 9 and len(report["per_command"]) == 9
-    assert set(report["overall"]) == {"lin_vel_error", "yaw_rate_error", "fall_rate", "mean_episode_length_s"}
+    assert set(report["overall"]) == {
+        "lin_vel_error",
+        "yaw_rate_error",
+        "fall_rate",
+        "mean_episode_length_s",
+        "distance_m",
+    }
     assert report["per_command"][1]["vx"] == 1.0
 
 
 def test_export_onnx_matches_the_torch_policy(trained_run, tmp_path):
     result = run_cli("export", trained_run / "model_1.pt", "--out", tmp_path)
     assert result.returncode == 0, result.stderr
-    model = onnx.load(tmp_path / "policy.onnx")
-    metadata = {p.key: p.value for p in model.metadata_props}
-    layout = json.loads(metadata["obs_layout"])
-    assert [t["name"] for t in layout][:2] == ["base_lin_vel", "base_ang_vel"]
-    assert len(json.loads(metadata["joint_names"])) == 12
-    obs_dim = sum(t["size"] for t in layout)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.json", "policy.onnx", "policy.pt2"]
+    spec = read_spec((tmp_path / "policy.json").read_text())
+    metadata = {p.key: p.value for p in onnx.load(tmp_path / "policy.onnx").metadata_props}
+    assert read_spec(metadata["locomotion_policy"]) == spec and metadata["schema_version"] == "1"
+    assert [t.name for t in spec.observations.terms][:2] == ["base_lin_vel", "base_ang_vel"]
+    assert len(spec.joints) == 12 and spec.observations.normalizer == "in_graph"
 
     checkpoint = load_checkpoint(trained_run / "model_1.pt")
-    obs = torch.randn(5, obs_dim)
-    from tensordict import TensorDict
-
+    obs = torch.randn(5, spec.observations.size)
     critic_dim = sum(t["size"] for t in json.loads(checkpoint["meta"]["obs_layout"])["critic"])
     groups = TensorDict({"policy": obs, "critic": torch.zeros(5, critic_dim)}, batch_size=[5])
     with torch.no_grad():
@@ -104,5 +110,7 @@ def test_export_onnx_matches_the_torch_policy(trained_run, tmp_path):
     (actions,) = session.run(["actions"], {"obs": obs.numpy()})
     np.testing.assert_allclose(actions, expected, rtol=1e-4, atol=1e-5)
 
-    scripted = torch.jit.load(tmp_path / "policy.pt")
-    np.testing.assert_allclose(scripted(obs).detach().numpy(), expected, rtol=1e-5, atol=1e-6)
+    extra = {"policy.json": ""}
+    program = torch.export.load(tmp_path / "policy.pt2", extra_files=extra)
+    assert read_spec(extra["policy.json"]) == spec
+    np.testing.assert_allclose(program.module()(obs).detach().numpy(), expected, rtol=1e-5, atol=1e-6)

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
+import zipfile
 
 import pytest
 import torch
 
 from locomotion.cli import build_parser
+from locomotion.errors import UserInputError
+from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.logger import LearnerDiverged, ProgressLogger
 from tests.conftest import run_cli
 
@@ -102,11 +105,17 @@ def test_a_pickle_that_runs_code_is_refused(tmp_path):
     assert not marker.exists()
 
 
-def test_an_exported_torchscript_policy_is_not_taken_for_a_checkpoint(tmp_path):
-    exported = tmp_path / "policy.pt"
-    torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), exported)
+def test_an_exported_policy_is_not_taken_for_a_checkpoint(tmp_path):
+    exported = tmp_path / "policy.pt2"
+    linear = torch.nn.Linear(2, 2)
+    torch.export.save(torch.export.export(linear, (torch.zeros(2, 2),)), exported)
     result = run_cli("play", "go1-flat", "--checkpoint", exported, "--device", "cpu")
-    assert_one_line_error(result, "play", "is an exported TorchScript policy, not a training checkpoint")
+    assert_one_line_error(result, "play", "is an exported policy, not a training checkpoint")
+    older = tmp_path / "policy.pt"  # a TorchScript export of earlier versions: a zip holding code/
+    with zipfile.ZipFile(older, "w") as archive:
+        archive.writestr("policy/code/__torch__.py", "")
+    with pytest.raises(UserInputError, match="is an exported policy, not a training checkpoint"):
+        load_checkpoint(older)
 
 
 def test_outputs_that_cannot_be_written_fail_before_any_work(tmp_path):
@@ -142,7 +151,7 @@ def test_a_bad_term_parameter_fails_before_a_run_dir_is_made(tmp_path):
 
 
 def test_checkpoints_are_never_overwritten(trained_run, tmp_path):
-    named_like_an_export = tmp_path / "policy.pt"
+    named_like_an_export = tmp_path / "policy.pt2"
     named_like_an_export.write_bytes((trained_run / "model_1.pt").read_bytes())
     result = run_cli("export", named_like_an_export)
     assert_one_line_error(result, "export", "export would overwrite its checkpoint")
@@ -218,6 +227,7 @@ def test_help_shows_every_flag_with_defaults(capsys):
         ),
         "eval": ("--checkpoint", "--num-envs", "--device", "--terrain-matrix"),
         "export": ("--out",),
+        "sim2sim": ("--command", "--seconds", "--warmup", "--action-delay", "--viewer"),
         "ablate": ("--vary", "--seeds", "--minutes", "--iterations", "--out", "--device", "--num-envs"),
     }
     for command, expected in flags.items():
