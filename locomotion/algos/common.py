@@ -83,7 +83,7 @@ class TanhPolicy(nn.Module):
     """π(s) = bound · tanh(μ): the deterministic policy on flat `policy` observations [B, d] -> [B, |A|].
 
     μ is the first |A| of the MLP's outputs on normalized observations; SAC reads its log σ from the
-    next |A| (`heads` = 2). This module is what TorchScript and ONNX export: input `obs`, output
+    next |A| (`heads` = 2). This module is what ONNX and torch.export export: input `obs`, output
     `actions`.
     """
 
