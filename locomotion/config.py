@@ -152,6 +152,7 @@ class PPOConfig:
     desired_kl: float = 0.01
     max_grad_norm: float = 1.0
     schedule: Literal["adaptive", "fixed"] = "adaptive"
+    compile: bool = False  # torch.compile the actor and critic (rsl_rl's option; slow to start)
 
 
 @dataclass(frozen=True)

@@ -199,8 +199,12 @@ class BatchedSim:
                     wp.capture_launch(graph, stream=stream)
 
     def _torch_stream(self) -> wp.Stream:
-        """Torch's current CUDA stream as a Warp stream (wrapped once per stream)."""
+        """Torch's current CUDA stream as a Warp stream: Warp's current one when that is the same
+        stream (Warp knows a capture by its Stream object), else a wrapper made once per stream."""
         current = torch.cuda.current_stream(self.device)
+        warp_current = wp.get_stream(self.device)
+        if warp_current.cuda_stream == current.cuda_stream:
+            return warp_current
         if current.cuda_stream not in self._warp_streams:
             self._warp_streams[current.cuda_stream] = wp.stream_from_torch(current)
         return self._warp_streams[current.cuda_stream]

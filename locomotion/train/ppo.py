@@ -37,6 +37,7 @@ def rsl_rl_cfg(task: TaskConfig) -> dict[str, Any]:
     return {
         "num_steps_per_env": ppo.num_steps_per_env,
         "save_interval": ppo.save_interval,
+        "torch_compile_mode": "default" if ppo.compile else None,
         "obs_groups": obs_groups(task),
         "logger": {"class_name": "locomotion.train.logger:RunWriter"},
         "algorithm": {
