@@ -17,6 +17,7 @@ from locomotion.config import TaskConfig, for_play
 from locomotion.deploy import command_label, format_table
 from locomotion.env.env import LocomotionEnv, StepResult
 from locomotion.errors import UserInputError
+from locomotion.gait import GaitMetrics
 from locomotion.plots import save_heatmaps
 from locomotion.policy import load_policy
 from locomotion.rollout import Recorder
@@ -52,6 +53,7 @@ class TrackingMetrics:
         self.steps_up += self.up
         self.end_xy.copy_(torch.where(self.up[:, None], env.state.base_pos[:, :2], self.end_xy))
         counted = self.up & (self.step > self.warmup_steps)
+        self.counted = counted  # this step's, for the gait measures
         commands, lin_vel, ang_vel = env.commands.value, env.state.base_lin_vel, env.state.base_ang_vel
         self.lin_error += (commands[:, :2] - lin_vel[:, :2]).norm(dim=1) * counted
         self.yaw_error += (commands[:, 2] - ang_vel[:, 2]).abs() * counted
@@ -81,6 +83,7 @@ def run_policy(
     steps: int,
     metrics: TrackingMetrics,
     recorder: Recorder | None = None,
+    gait: GaitMetrics | None = None,
 ) -> None:
     """Step `env` with the checkpoint's policy; each policy step (actions, env step, metrics) is
     replayed as one CUDA graph on CUDA."""
@@ -90,6 +93,8 @@ def run_policy(
     def policy_step() -> StepResult:
         result = env.step(policy(obs))
         metrics.add(result)
+        if gait is not None:
+            gait.add(metrics.counted)
         obs.update_(result.obs)
         return result
 
@@ -146,19 +151,43 @@ def evaluate(env: LocomotionEnv, checkpoint: Path) -> EvalReport:
     env.commands.hold(torch.ones(n, dtype=torch.bool, device=env.device), commands[assignment])
     env.reset()
     metrics = TrackingMetrics(env, warmup_steps=round(spec.warmup_s / env.step_dt))
-    run_policy(env, checkpoint, round(spec.duration_s / env.step_dt), metrics)
+    gait = GaitMetrics(env)
+    run_policy(env, checkpoint, round(spec.duration_s / env.step_dt), metrics, gait=gait)
+    everyone = torch.ones(n, dtype=torch.bool, device=env.device)
     per_command = [
-        {"vx": vx, "vy": vy, "wz": wz, **metrics.summary(assignment == k)}
+        {"vx": vx, "vy": vy, "wz": wz, **metrics.summary(assignment == k), **gait.summary(assignment == k)}
         for k, (vx, vy, wz) in enumerate(spec.commands)
     ]
-    return EvalReport(env.cfg.name, str(checkpoint), n, spec.seed, metrics.summary(), per_command)
+    overall = metrics.summary() | gait.summary(everyone)
+    return EvalReport(env.cfg.name, str(checkpoint), n, spec.seed, overall, per_command)
+
+
+GAIT_COLUMNS = (  # key, header, decimals
+    ("air_time_s", "air time s", 3),
+    ("slip_m_s", "slip m/s", 3),
+    ("base_height_m", "height m", 3),
+    ("roll_std_rad", "roll std", 3),
+    ("pitch_std_rad", "pitch std", 3),
+    ("torque_rms_nm", "torque RMS N·m", 2),
+    ("power_w", "power W", 1),
+    ("cost_of_transport", "CoT", 2),
+)
 
 
 def format_report(report: EvalReport) -> str:
-    """The tracking table, as `locomotion sim2sim` prints it too (`deploy.format_table`)."""
+    """The tracking table, as `locomotion sim2sim` prints it too (`deploy.format_table`), then the
+    gait table (see `locomotion.gait`)."""
     title = f"eval {report.task}  checkpoint {report.checkpoint}  envs {report.num_envs}  seed {report.seed}"
     rows = [(command_label((r["vx"], r["vy"], r["wz"])), r) for r in report.per_command]
-    return format_table(title, [*rows, ("all", report.overall)])
+    rows.append(("all", report.overall))
+    gait = [f"{'gait (vx, vy, wz)':>24}  " + "  ".join(header for _, header, _ in GAIT_COLUMNS)]
+    for label, r in rows:
+        cells = [
+            f"{r[key]:{len(header)}.{decimals}f}" if math.isfinite(r[key]) else f"{'-':>{len(header)}}"
+            for key, header, decimals in GAIT_COLUMNS
+        ]
+        gait.append(f"{label:>24}  " + "  ".join(cells))
+    return format_table(title, rows) + "\n" + "\n".join(gait)
 
 
 def terrain_matrix(

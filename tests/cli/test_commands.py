@@ -78,6 +78,7 @@ def test_eval_prints_a_table_and_writes_json(trained_run, tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert "lin-vel err" in result.stdout and "distance m" in result.stdout and "all" in result.stdout
+    assert "torque RMS N·m" in result.stdout and "CoT" in result.stdout  # the gait table
     report = json.loads(out.read_text())
     assert report["num_envs"] == 9 and len(report["per_command"]) == 9
     assert set(report["overall"]) == {
@@ -86,6 +87,14 @@ def test_eval_prints_a_table_and_writes_json(trained_run, tmp_path):
         "fall_rate",
         "mean_episode_length_s",
         "distance_m",
+        "air_time_s",
+        "slip_m_s",
+        "base_height_m",
+        "roll_std_rad",
+        "pitch_std_rad",
+        "torque_rms_nm",
+        "power_w",
+        "cost_of_transport",
     }
     assert report["per_command"][1]["vx"] == 1.0
 

@@ -189,7 +189,7 @@ def test_training_into_an_existing_run_is_refused(trained_run):
 def test_a_diverged_learner_stops_with_a_clear_message():
     logger = ProgressLogger.__new__(ProgressLogger)  # the check runs before any logging state is used
     with pytest.raises(LearnerDiverged, match=r"diverged at iteration 7: non-finite losses \{'value': nan\}"):
-        logger.log(7, 0, 10, 0.1, 0.1, {"value": math.nan, "surrogate": 0.1})
+        logger.log(7, 0, 10, 0.1, 0.1, {"value": math.nan, "surrogate": 0.1}, 1e-3, torch.ones(1), {})
 
 
 def help_text(command: str, capsys) -> str:
