@@ -81,3 +81,30 @@ def test_metric_series_tabulates_a_run_and_says_when_it_peaked_and_reached_a_val
     assert lines[2:5] == ["| 0.00 | 0 | 2.000 |", "| 1.17 | 2 | 4.000 |", "| 2.17 | 3 | 6.500 |"]
     assert lines[5] == "| 2.50 | 4 | 6.000 |"
     assert lines[6:] == ["max 6.500 at 2.17 min (iteration 3)", "first reached 6.0 at 2.17 min (iteration 3)"]
+
+
+def test_a_bar_is_held_only_if_every_later_checkpoint_meets_it():
+    from eval_curve import holds_after_first
+    from race_to_bar import over_seeds
+
+    def rows(*bars):
+        return [{"iteration": 10 * i, "bar": bar} for i, bar in enumerate(bars)]
+
+    assert holds_after_first(rows(False, True, True)) is True
+    assert holds_after_first(rows(False, True, False, True)) is False
+    assert holds_after_first(rows(False, False)) is None
+    seeds = [
+        {"algo": "ppo", "minutes_to_bar": 0.8, "holds_after": True},
+        {"algo": "ppo", "minutes_to_bar": 1.4, "holds_after": False},
+        {"algo": "ppo", "minutes_to_bar": 1.0, "holds_after": True},
+    ]
+    assert over_seeds(seeds) == {
+        "algo": "ppo",
+        "seeds": 3,
+        "median_minutes_to_bar": 1.0,
+        "worst_minutes_to_bar": 1.4,
+        "every_seed_holds": False,
+    }
+    seeds[1] |= {"minutes_to_bar": None, "holds_after": None}  # one seed never met it
+    assert over_seeds(seeds)["worst_minutes_to_bar"] == "not met"
+    assert over_seeds(seeds)["median_minutes_to_bar"] == 1.0

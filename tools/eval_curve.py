@@ -114,6 +114,14 @@ def first_met(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
     return next((r for r in rows if r["bar"]), None)
 
 
+def holds_after_first(rows: list[dict[str, Any]]) -> bool | None:
+    """Whether every evaluated checkpoint after the first meeting the bar meets it too (None: never met)."""
+    first = first_met(rows)
+    if first is None:
+        return None
+    return all(r["bar"] for r in rows if r["iteration"] > first["iteration"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -125,12 +133,13 @@ def main() -> None:
     parser.add_argument("--device", default=None)
     add_bar_options(parser)
     args = parser.parse_args()
-    first = first_met(eval_curve(args.run_dir, bar_from(args), args.every, args.device))
-    print(
-        f"first checkpoint meeting the bar: {first['iteration']} at {first['minutes']} min"
-        if first
-        else "bar not met"
-    )
+    rows = eval_curve(args.run_dir, bar_from(args), args.every, args.device)
+    first = first_met(rows)
+    if first is None:
+        print("bar not met")
+    else:
+        held = "held by every later evaluated checkpoint" if holds_after_first(rows) else "lost again later"
+        print(f"first checkpoint meeting the bar: {first['iteration']} at {first['minutes']} min; {held}")
 
 
 if __name__ == "__main__":

@@ -1,13 +1,17 @@
-"""Train several algorithms on one task, one after another, and compare their minutes to a bar.
+"""Train several algorithms on one task, one seed after another, and compare their minutes to a bar.
 
-    python tools/race_to_bar.py go1-flat ppo:1.5 td3:5 sac:5 --out /tmp/race [--num-envs 4096]
-        [--every 2] [--bar-lin 0.15 --bar-yaw 0.2 --bar-falls 0.02] [--set KEY=VALUE ...]
+    python tools/race_to_bar.py go1-flat ppo:1.5 td3:5 sac:5 --out /tmp/race [--seeds 3]
+        [--save-interval 10] [--num-envs 4096] [--every 1]
+        [--bar-lin 0.15 --bar-yaw 0.2 --bar-falls 0.02] [--set KEY=VALUE ...]
 
-Each ALGO:MINUTES trains in its own `locomotion train` process (its log in OUT/ALGO/train.log), then
-its checkpoints are evaluated as `tools/eval_curve.py --every K` does. The table printed last, also in
-OUT/race.csv, gives each run's minutes to the bar, its last checkpoint's errors, and its median
-env-steps/s and gradient updates/s over the second half of its iterations (past warm-up and the
-replay buffer's filling), so that all figures come from one machine in one invocation.
+Each ALGO:MINUTES and seed trains in its own `locomotion train` process (its log in
+OUT/ALGO/seed_S/train.log), checkpointing every `--save-interval` iterations, then its checkpoints are
+evaluated as `tools/eval_curve.py --every K` does (K = 1: every checkpoint, so minutes to the bar are
+exact at the checkpoint interval). The table printed last, also in OUT/race.csv, gives for each run
+the minutes and iteration of the first checkpoint meeting the bar, whether every later checkpoint
+holds it, the last checkpoint's errors, and the median env-steps/s and gradient updates/s over the
+second half of its iterations; then, per algorithm, the median and the worst minutes to the bar over
+the seeds. All figures come from one machine in one invocation.
 """
 
 from __future__ import annotations
@@ -15,15 +19,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import statistics
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
-from eval_curve import add_bar_options, bar_from, eval_curve, first_met
+from eval_curve import add_bar_options, bar_from, eval_curve, first_met, holds_after_first
 
-from locomotion.cli.common import check_output_dir
+from locomotion.cli.common import check_output_dir, positive
 from locomotion.cli.train import ALGORITHMS
 from locomotion.config import load_task
 from locomotion.errors import UserInputError
@@ -53,15 +58,37 @@ def second_half_median(series: list[tuple[int, float, float]]) -> int | None:
 def race_row(run_dir: Path, rows: list[dict[str, Any]]) -> dict[str, Any]:
     metrics = read_metrics(run_dir)
     first, last = first_met(rows), rows[-1]
+    run = json.loads((run_dir / "run.json").read_text())
     return {
-        "algo": json.loads((run_dir / "run.json").read_text())["algo"],
+        "algo": run["algo"],
+        "seed": run["seed"],
         "minutes_trained": round(metrics["Perf/steps_per_s"][-1][1] / 60, 2),
         "minutes_to_bar": first["minutes"] if first else None,
+        "iteration_to_bar": first["iteration"] if first else None,
+        "holds_after": holds_after_first(rows),
         "last_lin_vel_error": round(last["lin_vel_error"], 3),
         "last_yaw_rate_error": round(last["yaw_rate_error"], 3),
         "last_fall_rate": round(last["fall_rate"], 3),
         "env_steps_per_s": second_half_median(metrics["Perf/steps_per_s"]),
         "updates_per_s": second_half_median(metrics.get("Perf/updates_per_s", [])),  # SAC and TD3
+    }
+
+
+def over_seeds(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Median and worst minutes to the bar over one algorithm's seeds; a seed that never met the bar
+    makes the worst "not met" (and the median, when it is half of them or more)."""
+    minutes = sorted(math.inf if r["minutes_to_bar"] is None else r["minutes_to_bar"] for r in rows)
+    median, worst = statistics.median(minutes), minutes[-1]
+
+    def shown(value: float) -> float | str:
+        return "not met" if math.isinf(value) else round(value, 2)
+
+    return {
+        "algo": rows[0]["algo"],
+        "seeds": len(rows),
+        "median_minutes_to_bar": shown(median),
+        "worst_minutes_to_bar": shown(worst),
+        "every_seed_holds": all(r["holds_after"] for r in rows),
     }
 
 
@@ -73,6 +100,10 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", type=algo_minutes, metavar="ALGO:MINUTES")
     parser.add_argument("--out", type=Path, required=True, help="a run directory per algorithm goes here")
     parser.add_argument("--num-envs", type=int, default=4096)
+    parser.add_argument("--seeds", type=positive, default=1, help="train each algorithm with seeds 0..K-1")
+    parser.add_argument(
+        "--save-interval", type=positive, help="iterations between checkpoints (default: the task's)"
+    )
     parser.add_argument(
         "--every", type=int, default=1, help="evaluate every K-th checkpoint (and the last), then refine"
     )
@@ -85,27 +116,37 @@ def main() -> None:
     except UserInputError as e:
         parser.error(str(e))
 
-    table = []
+    table, summaries = [], []
     for algo, minutes in args.runs:
-        run_dir = args.out / algo
-        run_dir.mkdir(parents=True, exist_ok=True)
-        command = [sys.executable, "-m", "locomotion", "train", args.task, "--algo", algo]
-        command += ["--minutes", minutes, "--num-envs", str(args.num_envs), "--run-dir", str(run_dir)]
-        command += [item for value in args.set for item in ("--set", value)]
-        print(f"== {algo}: training for {minutes} min", flush=True)
-        with open(run_dir / "train.log", "w") as log:
-            if subprocess.run(command, stdout=log, stderr=subprocess.STDOUT).returncode != 0:
-                raise SystemExit(f"{algo} training failed; see {run_dir / 'train.log'}")
-        table.append(race_row(run_dir, eval_curve(run_dir, bar_from(args), args.every)))
+        rows = []
+        for seed in range(args.seeds):
+            run_dir = args.out / algo / f"seed_{seed}"
+            run_dir.mkdir(parents=True, exist_ok=True)
+            command = [sys.executable, "-m", "locomotion", "train", args.task, "--algo", algo]
+            command += ["--minutes", minutes, "--num-envs", str(args.num_envs), "--seed", str(seed)]
+            command += ["--run-dir", str(run_dir)]
+            sets = list(args.set)
+            if args.save_interval:
+                sets.append(f"algo.{algo}.save_interval={args.save_interval}")
+            command += [item for value in sets for item in ("--set", value)]
+            print(f"== {algo} seed {seed}: training for {minutes} min", flush=True)
+            with open(run_dir / "train.log", "w") as log:
+                if subprocess.run(command, stdout=log, stderr=subprocess.STDOUT).returncode != 0:
+                    raise SystemExit(f"{algo} training failed; see {run_dir / 'train.log'}")
+            rows.append(race_row(run_dir, eval_curve(run_dir, bar_from(args), args.every)))
+        table += rows
+        summaries.append(over_seeds(rows))
 
     with open(args.out / "race.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(table[0]))
         writer.writeheader()
         writer.writerows(table)
     print()
-    print(" | ".join(table[0]))
-    for row in table:
-        print(" | ".join(str(value) for value in row.values()))
+    for rows in (table, summaries):
+        print(" | ".join(rows[0]))
+        for row in rows:
+            print(" | ".join(str(value) for value in row.values()))
+        print()
 
 
 if __name__ == "__main__":
