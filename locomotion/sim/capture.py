@@ -18,7 +18,7 @@ The tensors it returns are the graph's own and are overwritten by the next repla
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Generic, TypeVar
+from typing import Generic, TypeVar, cast
 
 import torch
 import warp as wp
@@ -74,9 +74,9 @@ class CapturedStep(Generic[Out]):
                 self._calls += 1
                 return self._on_side_stream(self._fn)
             self._on_side_stream(self._capture)
-        assert self._graph is not None and self._out is not None
+        assert self._graph is not None
         self._graph.replay()
-        return self._out
+        return cast(Out, self._out)  # what `fn` returned while captured, None included
 
     def _on_side_stream(self, fn: Callable[[], T]) -> T:
         """Run `fn` on the capture stream, ordered after and before torch's current stream, so
