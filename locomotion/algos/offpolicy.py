@@ -133,7 +133,6 @@ class OffPolicyRunner:
 
     def _collect_step(self) -> None:
         """Explore from `obs`, step every env and store the transition."""
-        self.algo.observe(self.obs)
         actions = self.algo.explore(self.obs, self.reset)
         result = self.env.step(actions)
         self.buffer.write(self.obs, actions, result.reward, result.terminated, result.truncated)
@@ -199,6 +198,8 @@ class OffPolicyRunner:
         start = device_clock(env.device)
         with torch.no_grad():  # not inference_mode: the stored tensors feed the gradient updates
             for _ in range(cfg.steps_per_iteration):
+                # outside the graph: across GPUs, the normalizers' statistics are all-reduced
+                algo.observe(self.obs)
                 self.collect_step()
                 self.buffer.steps += 1  # the step `write` stored: counted here, outside the graph
         collected = device_clock(env.device)
