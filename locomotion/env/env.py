@@ -169,10 +169,11 @@ class LocomotionEnv:
         """The namespaced scalars to log, copied to the host: `Episode_Reward/<term>` (per second) and
         `Episode_Termination/<term>` (share of episodes), means over the episodes that ended since
         the last call; `Perf/nan_resets` (faulted worlds reset so far); `Curriculum/*`."""
-        log = self.episode_log.read() | {"Perf/nan_resets": float(self.nan_resets)}
+        state = {"Perf/nan_resets": self.nan_resets.float()}
         if self.terrain_curriculum is not None:
-            log |= {key: float(value) for key, value in self.terrain_curriculum.log().items()}
-        return log
+            state |= self.terrain_curriculum.log()
+        values = torch.stack(list(state.values())).tolist()  # one copy to the host
+        return self.episode_log.read() | dict(zip(state, values, strict=True))
 
     def _reset(self, mask: torch.Tensor) -> None:
         """Start new episodes in the envs of `mask` [N], logging the episodes that ran."""
