@@ -84,9 +84,10 @@ def run_policy(
     metrics: TrackingMetrics,
     recorder: Recorder | None = None,
     gait: GaitMetrics | None = None,
+    graph: bool = True,
 ) -> None:
     """Step `env` with the checkpoint's policy; each policy step (actions, env step, metrics) is
-    replayed as one CUDA graph on CUDA."""
+    replayed as one CUDA graph on CUDA, unless `graph` is off."""
     policy = load_policy(checkpoint, env)
     obs = env.obs.clone()  # the policy's input, written in place every step
 
@@ -98,7 +99,7 @@ def run_policy(
         obs.update_(result.obs)
         return result
 
-    step = CapturedStep(policy_step, env.device, [env.generator])
+    step = CapturedStep(policy_step, env.device, [env.generator], enabled=graph)
     for _ in range(steps):
         result = step()
         if recorder is not None:  # reads the env's state, so outside the graph
@@ -106,13 +107,19 @@ def run_policy(
 
 
 def play(
-    task: TaskConfig, checkpoint: Path, num_envs: int, steps: int, device: str | None, record: Path | None
+    task: TaskConfig,
+    checkpoint: Path,
+    num_envs: int,
+    steps: int,
+    device: str | None,
+    record: Path | None,
+    graph: bool = True,
 ) -> dict[str, float]:
     env = LocomotionEnv(for_play(task), num_envs, device=device, seed=0)
     # errors count after a 1 s warm-up, or after half of a shorter run, so that some steps count
     metrics = TrackingMetrics(env, warmup_steps=min(round(1.0 / env.step_dt), steps // 2))
     recorder = Recorder(env, str(checkpoint)) if record else None
-    run_policy(env, checkpoint, steps, metrics, recorder)
+    run_policy(env, checkpoint, steps, metrics, recorder, graph=graph)
     if record is not None and recorder is not None:
         recorder.rollout().save(record)
     return metrics.summary()
@@ -141,7 +148,7 @@ def eval_env(task: TaskConfig, num_envs: int | None, device: str | None) -> Loco
     )
 
 
-def evaluate(env: LocomotionEnv, checkpoint: Path) -> EvalReport:
+def evaluate(env: LocomotionEnv, checkpoint: Path, graph: bool = True) -> EvalReport:
     """Env i follows the task's eval command i mod K for `duration_s`; metrics count after `warmup_s`."""
     spec = env.cfg.eval
     n = env.num_envs
@@ -152,7 +159,7 @@ def evaluate(env: LocomotionEnv, checkpoint: Path) -> EvalReport:
     env.reset()
     metrics = TrackingMetrics(env, warmup_steps=round(spec.warmup_s / env.step_dt))
     gait = GaitMetrics(env)
-    run_policy(env, checkpoint, round(spec.duration_s / env.step_dt), metrics, gait=gait)
+    run_policy(env, checkpoint, round(spec.duration_s / env.step_dt), metrics, gait=gait, graph=graph)
     everyone = torch.ones(n, dtype=torch.bool, device=env.device)
     per_command = [
         {"vx": vx, "vy": vy, "wz": wz, **metrics.summary(assignment == k), **gait.summary(assignment == k)}
@@ -191,7 +198,7 @@ def format_report(report: EvalReport) -> str:
 
 
 def terrain_matrix(
-    task: TaskConfig, checkpoint: Path, envs_per_cell: int | None, device: str | None
+    task: TaskConfig, checkpoint: Path, envs_per_cell: int | None, device: str | None, graph: bool = True
 ) -> list[dict]:
     """Every tile type × difficulty level, `terrain_envs_per_cell` robots each, all following the
     fixed `terrain_command` for `terrain_duration_s` from the tile's centre, without randomization.
@@ -218,7 +225,7 @@ def terrain_matrix(
     env.commands.hold(everyone, torch.tensor(spec.terrain_command, device=env.device))
     env.reset()
     metrics = TrackingMetrics(env, warmup_steps=round(spec.warmup_s / env.step_dt))
-    run_policy(env, checkpoint, round(spec.terrain_duration_s / env.step_dt), metrics)
+    run_policy(env, checkpoint, round(spec.terrain_duration_s / env.step_dt), metrics, graph=graph)
     commanded = float(torch.tensor(spec.terrain_command[:2]).norm()) * spec.terrain_duration_s
     distance = metrics.distance()
     success = metrics.up & (distance >= spec.success_progress * commanded)

@@ -33,6 +33,15 @@ def add_env_options(parser: argparse.ArgumentParser, num_envs_help: str) -> None
     parser.add_argument("--num-envs", type=positive, default=None, help=num_envs_help)
 
 
+def add_eager_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--eager",
+        action="store_true",
+        help="launch each policy step's kernels one by one instead of replaying it as a CUDA graph "
+        "(slower; the reference the graph is tested against, and a way to debug a new term)",
+    )
+
+
 def add_overrides(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--set",

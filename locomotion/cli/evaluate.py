@@ -7,6 +7,7 @@ import dataclasses
 from pathlib import Path
 
 from locomotion.cli.common import (
+    add_eager_option,
     add_env_options,
     add_overrides,
     check_output_dir,
@@ -47,6 +48,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out", type=Path, default=None, help="--terrain-matrix folder (default: eval-<task>-terrain)"
     )
+    add_eager_option(p)
     add_overrides(p)
     p.set_defaults(func=run)
 
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> None:
     if args.terrain_matrix:
         out = args.out or Path(f"eval-{task.name}-terrain")
         check_output_dir(out)
-        rows = terrain_matrix(task, checkpoint, args.num_envs, device)
+        rows = terrain_matrix(task, checkpoint, args.num_envs, device, graph=not args.eager)
         for path in save_terrain_matrix(rows, out, f"{task.name}: success"):
             print(f"wrote {path}")
         success = sum(r["success_rate"] for r in rows) / len(rows)
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> None:
         return
     out = args.json or Path(f"eval-{task.name}.json")
     check_output_file(out, ".json")
-    report = evaluate(eval_env(task, args.num_envs, device), checkpoint)
+    report = evaluate(eval_env(task, args.num_envs, device), checkpoint, graph=not args.eager)
     print(format_report(report))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json_text(dataclasses.asdict(report)))

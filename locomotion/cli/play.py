@@ -6,7 +6,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from locomotion.cli.common import add_env_options, check_output_file, device_and_envs, formatter, positive
+from locomotion.cli.common import (
+    add_eager_option,
+    add_env_options,
+    check_output_file,
+    device_and_envs,
+    formatter,
+    positive,
+)
 from locomotion.cli.replay import add_server_options
 from locomotion.config import load_task
 from locomotion.evaluate import play
@@ -29,6 +36,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--record", type=Path, metavar="FILE", help="write the rollout to FILE (.npz) for replay")
     p.add_argument("--viewer", action="store_true", help="watch in the browser until Ctrl-C")
+    add_eager_option(p)
     add_server_options(p)
     p.set_defaults(func=run)
 
@@ -46,7 +54,7 @@ def run(args: argparse.Namespace) -> None:
         watch(task, checkpoint, num_envs, device, args.host, args.port, args.record)
         return
     device, num_envs = device_and_envs(args, cpu=16, gpu=16)
-    metrics = play(task, checkpoint, num_envs, args.steps, device, args.record)
+    metrics = play(task, checkpoint, num_envs, args.steps, device, args.record, graph=not args.eager)
     print(f"play {task.name}  checkpoint {checkpoint}  robots {num_envs}  steps {args.steps}")
     print(f"  lin-vel error  {metrics['lin_vel_error']:.3f} m/s")
     print(f"  yaw-rate error {metrics['yaw_rate_error']:.3f} rad/s")

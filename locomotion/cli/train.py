@@ -14,6 +14,7 @@ import torch
 
 from locomotion.algos import ALGORITHMS as OFF_POLICY
 from locomotion.cli.common import (
+    add_eager_option,
     add_env_options,
     add_overrides,
     check_output_dir,
@@ -54,12 +55,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     budget.add_argument("--minutes", type=positive_float, help="train for this much wall-clock time")
     p.add_argument("--seed", type=int, default=0, help="seed of the networks, envs and randomization")
-    p.add_argument(
-        "--eager",
-        action="store_true",
-        help="launch each policy step's kernels one by one instead of replaying it as a CUDA graph "
-        "(slower; the reference the graph is tested against, and a way to debug a new term)",
-    )
+    add_eager_option(p)
     p.add_argument("--run-dir", type=Path, help="where the run goes (default: runs/<task>/<date_time>)")
     add_overrides(p)
     p.add_argument(
