@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -62,17 +63,9 @@ class ReplayBuffer:
         """The number of steps held, at most `capacity`."""
         return min(self.steps, self.capacity)
 
-    def add(
-        self,
-        obs: Mapping[str, torch.Tensor],
-        actions: torch.Tensor,
-        rewards: torch.Tensor,
-        terminated: torch.Tensor,
-        truncated: torch.Tensor,
-    ) -> None:
-        """One step of every env: s_t (group -> [N, d]), a_t [N, |A|], r_t [N], and whether the step
-        ended the episode by a termination or by a timeout ([N] bool each)."""
-        self.write(obs, actions, rewards, terminated, truncated)
+    def add(self, *step: Any) -> None:
+        """`write(*step)`, then count the step."""
+        self.write(*step)
         self.steps += 1
 
     def write(
@@ -83,8 +76,10 @@ class ReplayBuffer:
         terminated: torch.Tensor,
         truncated: torch.Tensor,
     ) -> None:
-        """`add`'s device side alone, at a slot held on the device, so that it can be replayed from
-        a CUDA graph; the caller then counts the step (`steps += 1`)."""
+        """Store one step of every env: s_t (group -> [N, d]), a_t [N, |A|], r_t [N], and whether the
+        step ended the episode by a termination or by a timeout ([N] bool each). It writes at a slot
+        held on the device, so that it can be replayed from a CUDA graph, and leaves counting the
+        step (`steps += 1`) to the caller; `add` does both."""
         slot = self._slot
         for group, storage in self.obs.items():
             storage.index_copy_(0, slot, obs[group][None])
