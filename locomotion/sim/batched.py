@@ -3,7 +3,7 @@
 The decimated step (all physics substeps of one policy step) and the masked reset are each captured
 once in a graph (a CUDA graph on the GPU; Warp records one on the CPU too) and replayed. Their work
 goes on torch's current CUDA stream, so it is ordered with the torch work around it without host
-syncs; inside a larger capture (`locomotion.sim.capture`) the kernels themselves are recorded.
+syncs; a recording `CapturedStep` (`locomotion.sim.capture`) replays them between its torch graphs.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import torch
 import warp as wp
 
 from locomotion.errors import UserInputError
-from locomotion.sim.capture import capturing
+from locomotion.sim.capture import recording
 from locomotion.sim.device import resolve_device
 from locomotion.sim.kernels import set_state
 from locomotion.sim.scene import Scene
@@ -182,8 +182,12 @@ class BatchedSim:
         return capture.graph
 
     def _run(self, graph: wp.Graph | None, fn: Callable[[], None]) -> None:
-        """Replay `graph` (or call `fn` without one) on torch's current stream. Inside a capture of
-        that stream, launch the kernels themselves: a graph cannot be launched into another's capture."""
+        """Replay `graph` (or call `fn` without one) on torch's current stream; while a
+        CapturedStep records, hand it the launch to replay in its place."""
+        step = recording()
+        if step is not None:
+            step.between_graphs(lambda: self._run(graph, fn))
+            return
         with wp.ScopedDevice(self.device):
             if not self._cuda:
                 if graph is None:
@@ -193,18 +197,14 @@ class BatchedSim:
                 return
             stream = self._torch_stream()
             with wp.ScopedStream(stream, sync_enter=False):
-                if graph is None or capturing():
+                if graph is None:
                     fn()
                 else:
                     wp.capture_launch(graph, stream=stream)
 
     def _torch_stream(self) -> wp.Stream:
-        """Torch's current CUDA stream as a Warp stream: Warp's current one when that is the same
-        stream (Warp knows a capture by its Stream object), else a wrapper made once per stream."""
+        """Torch's current CUDA stream as a Warp stream (wrapped once per stream)."""
         current = torch.cuda.current_stream(self.device)
-        warp_current = wp.get_stream(self.device)
-        if warp_current.cuda_stream == current.cuda_stream:
-            return warp_current
         if current.cuda_stream not in self._warp_streams:
             self._warp_streams[current.cuda_stream] = wp.stream_from_torch(current)
         return self._warp_streams[current.cuda_stream]

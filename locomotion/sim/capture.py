@@ -1,44 +1,51 @@
-"""One CUDA graph for a whole step of torch and Warp work, replayed instead of launched from Python.
+"""A whole step of torch and Warp work replayed from CUDA graphs, instead of launched from Python.
 
 Our torch side is launch-bound: a policy step is hundreds of small kernels, each costing host time
-to launch. `CapturedStep` records the step once as a CUDA graph and then replays it with one launch.
-Warp and torch share the capture stream, and Warp is told that the capture is external (torch's),
-so that mujoco_warp's solver loop becomes a conditional node of the same graph.
+to launch. `CapturedStep` records the step once and then replays it with a handful of launches:
+the torch work as CUDA graphs (torch's capture), and between them the simulator's own Warp graphs
+(the decimated physics, the masked reset), launched where the step called them.
+
+The Warp graphs stay apart from torch's because mujoco_warp's solver loop is a conditional graph
+node, which Warp builds by pausing a capture and resuming it; torch recognises its capture (and
+routes the capture's memory to the graph's private pool) by a capture id that such a resumption
+changes. Replaying a step is then 1 + 2 × (simulator calls) launches, all on one stream.
 
 What a step function must obey, since a replay runs the recorded kernels on the recorded memory
 and none of its Python:
 - State carried from one step to the next lives in tensors that are written in place
   (`x.copy_(...)`, `x += ...`), never rebound (`self.x = ...`), and are not reallocated later.
-- No host syncs (`.item()`, `bool(t)`, `.cpu()`, `nonzero()`, boolean-mask indexing) and no
-  shape that depends on data.
+- No host syncs (`.item()`, `bool(t)`, `.cpu()`, `nonzero()`, boolean-mask indexing), no tensor made
+  from host data (`torch.tensor(...)`), and no shape that depends on data.
 - Python values (ints, flags) are frozen at their value during capture.
-The tensors it returns are the graph's own and are overwritten by the next replay.
+The tensors it returns are the graphs' own and are overwritten by the next replay.
 """
 
 from __future__ import annotations
 
+import contextvars
 from collections.abc import Callable, Sequence
 from typing import Generic, TypeVar, cast
 
 import torch
-import warp as wp
 
 from locomotion.errors import UserInputError
 
 Out = TypeVar("Out")
 T = TypeVar("T")
 
+_recording: contextvars.ContextVar[CapturedStep | None] = contextvars.ContextVar("recording", default=None)
 
-def capturing() -> bool:
-    """True while a CUDA graph capture is recording on torch's current stream."""
-    return torch.cuda.is_available() and torch.cuda.is_current_stream_capturing()
+
+def recording() -> CapturedStep | None:
+    """The CapturedStep recording right now, if any (the simulator hands it its Warp launches)."""
+    return _recording.get()
 
 
 class CapturedStep(Generic[Out]):
-    """Calls `fn()` eagerly `warmup` times, then records its next call as one CUDA graph and replays
-    that graph on every call after (the recording call replays it once, so every call is one step).
+    """Calls `fn()` eagerly `warmup` times, then records its next call and replays the recording on
+    every call after (the recording call replays it once, so every call is one step).
 
-    `generators` are the torch generators `fn` draws from besides the default one; the graph
+    `generators` are the torch generators `fn` draws from besides the default one; the replay
     advances them as eager calls would. With `enabled=False`, or on the CPU, every call is eager.
     """
 
@@ -56,56 +63,73 @@ class CapturedStep(Generic[Out]):
         self._warmup = warmup
         self.enabled = enabled and device.startswith("cuda")
         self._calls = 0
-        self._graph: torch.cuda.CUDAGraph | None = None
+        self._launches: list[Callable[[], None]] | None = None  # the replay, in order
         self._out: Out | None = None
         if self.enabled:
             self._stream = torch.cuda.Stream(device)
-            self._warp_stream = wp.stream_from_torch(self._stream)
 
     @property
     def captured(self) -> bool:
-        return self._graph is not None
+        return self._launches is not None
 
     def __call__(self) -> Out:
-        if self._graph is None:
+        if self._launches is None:
             if not self.enabled:
                 return self._fn()
             if self._calls < self._warmup:
                 self._calls += 1
                 return self._on_side_stream(self._fn)
-            self._on_side_stream(self._capture)
-        assert self._graph is not None
-        self._graph.replay()
-        return cast(Out, self._out)  # what `fn` returned while captured, None included
+            self._on_side_stream(self._record)
+        assert self._launches is not None
+        for launch in self._launches:
+            launch()
+        return cast(Out, self._out)  # what `fn` returned while recorded, None included
+
+    def between_graphs(self, launch: Callable[[], None]) -> None:
+        """Called while recording, where the step launches a graph of its own (the simulator's):
+        close the torch graph so far, replay `launch` there, and open the next torch graph."""
+        self._end_torch_graph()
+        assert self._launches is not None
+        self._launches.append(launch)
+        self._begin_torch_graph()
 
     def _on_side_stream(self, fn: Callable[[], T]) -> T:
         """Run `fn` on the capture stream, ordered after and before torch's current stream, so
-        that lazily made handles and workspaces belong to the stream the graph is captured on."""
+        that lazily made handles and workspaces belong to the stream the graphs are captured on."""
         current = torch.cuda.current_stream(self._device)
         self._stream.wait_stream(current)
-        warp_stream = wp.ScopedStream(self._warp_stream, sync_enter=False)
-        with torch.cuda.stream(self._stream), wp.ScopedDevice(self._device), warp_stream:
+        with torch.cuda.stream(self._stream):
             out = fn()
         current.wait_stream(self._stream)
         return out
 
-    def _capture(self) -> None:
-        graph = torch.cuda.CUDAGraph()
-        for generator in self._generators:
-            # torch >= 2.12 registers the generators it meets by itself and drops this method
-            register = getattr(graph, "register_generator_state", None)
-            if register is not None:
-                register(generator)
+    def _record(self) -> None:
+        self._launches = []
+        self._pool = torch.cuda.graph_pool_handle()  # shared: the graphs replay in recorded order
+        torch.cuda.synchronize(self._device)
+        token = _recording.set(self)
         try:
-            with torch.cuda.graph(graph, stream=self._stream, capture_error_mode="thread_local"):
-                wp.capture_begin(stream=self._warp_stream, external=True)
-                try:
-                    self._out = self._fn()
-                finally:
-                    wp.capture_end(stream=self._warp_stream)
+            self._begin_torch_graph()
+            self._out = self._fn()
+            self._end_torch_graph()
         except RuntimeError as e:
             first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise UserInputError(
                 f"This step cannot be captured as a CUDA graph ({first_line}); run it with --eager"
             ) from e
-        self._graph = graph
+        finally:
+            _recording.reset(token)
+
+    def _begin_torch_graph(self) -> None:
+        self._graph = torch.cuda.CUDAGraph()
+        for generator in self._generators:
+            # torch >= 2.12 registers the generators it meets by itself and drops this method
+            register = getattr(self._graph, "register_generator_state", None)
+            if register is not None:
+                register(generator)
+        self._graph.capture_begin(pool=self._pool, capture_error_mode="thread_local")
+
+    def _end_torch_graph(self) -> None:
+        self._graph.capture_end()
+        assert self._launches is not None
+        self._launches.append(self._graph.replay)
