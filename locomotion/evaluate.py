@@ -87,7 +87,7 @@ def run_policy(
     graph: bool = True,
 ) -> None:
     """Step `env` with the checkpoint's policy; each policy step (actions, env step, metrics) is
-    replayed as one CUDA graph on CUDA, unless `graph` is off."""
+    replayed from CUDA graphs on CUDA, unless `graph` is off."""
     policy = load_policy(checkpoint, env)
     obs = env.obs.clone()  # the policy's input, written in place every step
 

@@ -91,7 +91,7 @@ class Means:
 class OffPolicyRunner:
     """SAC or TD3 on `env`, with what `train` uses of PPO's Runner: `restore` and `learn`.
 
-    Each env step of the collection (explore, env step, store) replays as one CUDA graph, like
+    Each env step of the collection (explore, env step, store) replays from CUDA graphs, like
     PPO's; what it logs adds up on the device until the iteration ends.
     """
 

@@ -55,7 +55,7 @@ class TrainRequest:
     minutes: float | None
     resume: bool = False
     algo: str = "ppo"  # ppo (rsl_rl), sac or td3
-    graph: bool = True  # replay each policy step as one CUDA graph (on CUDA); False: eager
+    graph: bool = True  # replay each policy step from CUDA graphs (on CUDA); False: eager
 
 
 def checkpoint_meta(env: LocomotionEnv, algo: str) -> dict[str, Any]:
@@ -81,7 +81,7 @@ def checkpoint_meta(env: LocomotionEnv, algo: str) -> dict[str, Any]:
 
 class Runner(OnPolicyRunner):
     """OnPolicyRunner whose checkpoints are atomic and self-describing, with our progress logger, and
-    whose rollout replays each policy step (act, env step, store) as one CUDA graph.
+    whose rollout replays each policy step (act, env step, store) from CUDA graphs.
 
     rsl_rl's own loop waits for the GPU at every step (its NaN check and episode bookkeeping read
     values back to the host), so ours keeps those on the device and reads them once per iteration.

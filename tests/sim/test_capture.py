@@ -1,4 +1,4 @@
-"""CapturedStep on CUDA: the env step replayed from one CUDA graph gives what eager stepping gives, and
+"""CapturedStep on CUDA: the env step replayed from CUDA graphs gives what eager stepping gives, and
 neither it nor the training rollout waits for the GPU. (The CPU has no CUDA graphs; there the
 replay semantics are checked exactly by tests/env/test_graph_safety.py.)"""
 
