@@ -4,7 +4,7 @@ A task file names its robot and sets the commands, observation groups, reward an
 randomization and the learning algorithm. Every key is checked when the task is loaded; `--set
 key=value` overrides any of them before that check. Term parameters (the keys of a term table other
 than `weight`, `scale`, `noise` and `clip`) are checked against the term's signature when the env
-is built.
+is built. Every numeric field declares its valid range beside its type (`locomotion/ranges.py`).
 """
 
 from __future__ import annotations
@@ -16,18 +16,29 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from locomotion.errors import UserInputError
 from locomotion.paths import data_dir, resolve
+from locomotion.ranges import (
+    AT_LEAST_ONE,
+    DISCOUNT,
+    FINITE,
+    FRACTION,
+    NON_NEGATIVE,
+    ORDERED,
+    POSITIVE,
+    Range,
+)
 from locomotion.typed import REST, build, read_toml, to_dict
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    dt: float = 0.005  # s per physics substep
-    decimation: int = 4  # substeps per policy step: 50 Hz
-    action_delay: tuple[int, int] = (0, 0)  # policy steps, drawn per env at each reset
+    dt: Annotated[float, POSITIVE] = 0.005  # s per physics substep
+    decimation: Annotated[int, AT_LEAST_ONE] = 4  # substeps per policy step: 50 Hz
+    # policy steps, drawn per env at each reset
+    action_delay: Annotated[tuple[int, int], Range(ge=0, ordered="<=")] = (0, 0)
 
 
 @dataclass(frozen=True)
@@ -35,30 +46,32 @@ class CommandCurriculumConfig:
     """Widen the vx range by `step` whenever episodes track it better than `threshold` of the max."""
 
     enabled: bool = False
-    max_lin_vel_x: tuple[float, float] = (-2.0, 2.0)
-    step: float = 0.1
-    threshold: float = 0.8
+    max_lin_vel_x: Annotated[tuple[float, float], ORDERED] = (-2.0, 2.0)
+    step: Annotated[float, POSITIVE] = 0.1
+    threshold: Annotated[float, FRACTION] = 0.8
 
 
 @dataclass(frozen=True)
 class CommandConfig:
     """Velocity commands in the base's heading frame: vx, vy (m/s) and yaw rate (rad/s)."""
 
-    resample_s: tuple[float, float] = (10.0, 10.0)  # each env draws its next resample time from here
-    lin_vel_x: tuple[float, float] = (-1.0, 1.0)
-    lin_vel_y: tuple[float, float] = (-1.0, 1.0)
-    ang_vel_z: tuple[float, float] = (-1.0, 1.0)
+    # each env draws its next resample time from here
+    resample_s: Annotated[tuple[float, float], Range(gt=0, ordered="<=")] = (10.0, 10.0)
+    lin_vel_x: Annotated[tuple[float, float], ORDERED] = (-1.0, 1.0)
+    lin_vel_y: Annotated[tuple[float, float], ORDERED] = (-1.0, 1.0)
+    ang_vel_z: Annotated[tuple[float, float], ORDERED] = (-1.0, 1.0)
     heading: bool = False  # sample a heading instead of a yaw rate; yaw rate = k · wrap(heading − yaw)
-    heading_stiffness: float = 0.5  # k, 1/s
-    standing_fraction: float = 0.1  # share of envs commanded to stand still
+    heading_stiffness: Annotated[float, POSITIVE] = 0.5  # k, 1/s
+    standing_fraction: Annotated[float, FRACTION] = 0.1  # share of envs commanded to stand still
     curriculum: CommandCurriculumConfig = CommandCurriculumConfig()
 
 
 @dataclass(frozen=True)
 class ObsTermConfig:
-    scale: float = 1.0
-    noise: float = 0.0  # uniform ±noise added before scaling, when the group's noise is on
-    clip: float = 100.0
+    scale: Annotated[float, FINITE] = 1.0
+    # uniform ±noise added before scaling, when the group's noise is on
+    noise: Annotated[float, NON_NEGATIVE] = 0.0
+    clip: Annotated[float, POSITIVE] = 100.0
     params: dict[str, Any] = field(default_factory=dict, metadata={REST: True})
 
 
@@ -66,12 +79,12 @@ class ObsTermConfig:
 class ObsGroupConfig:
     terms: dict[str, ObsTermConfig]
     noise: bool = True
-    history: int = 1  # stack this many past frames, newest last
+    history: Annotated[int, AT_LEAST_ONE] = 1  # stack this many past frames, newest last
 
 
 @dataclass(frozen=True)
 class RewardTermConfig:
-    weight: float
+    weight: Annotated[float, FINITE]
     params: dict[str, Any] = field(default_factory=dict, metadata={REST: True})
 
 
@@ -85,16 +98,17 @@ class RandomizationConfig:
     """Domain randomization at each env's reset, and pushes during episodes."""
 
     enabled: bool = True
-    friction: tuple[float, float] = (0.4, 1.25)  # sliding friction of every geom
-    added_base_mass: tuple[float, float] = (-1.0, 2.0)  # kg
-    base_com_offset: float = 0.02  # m, uniform ± per axis
-    kp_scale: tuple[float, float] = (0.9, 1.1)
-    kd_scale: tuple[float, float] = (0.9, 1.1)
-    joint_pos_noise: float = 0.1  # rad, uniform ± around the default pose at reset
-    base_velocity_noise: float = 0.3  # m/s and rad/s, uniform ± at reset
+    # sliding friction of every geom
+    friction: Annotated[tuple[float, float], Range(ge=0, ordered="<=")] = (0.4, 1.25)
+    added_base_mass: Annotated[tuple[float, float], ORDERED] = (-1.0, 2.0)  # kg
+    base_com_offset: Annotated[float, NON_NEGATIVE] = 0.02  # m, uniform ± per axis
+    kp_scale: Annotated[tuple[float, float], Range(gt=0, ordered="<=")] = (0.9, 1.1)
+    kd_scale: Annotated[tuple[float, float], Range(ge=0, ordered="<=")] = (0.9, 1.1)
+    joint_pos_noise: Annotated[float, NON_NEGATIVE] = 0.1  # rad, uniform ± around the default pose at reset
+    base_velocity_noise: Annotated[float, NON_NEGATIVE] = 0.3  # m/s and rad/s, uniform ± at reset
     pushes: bool = True
-    push_interval_s: tuple[float, float] = (5.0, 10.0)
-    push_velocity: float = 0.5  # m/s, uniform ± added to the base's x and y velocity
+    push_interval_s: Annotated[tuple[float, float], Range(gt=0, ordered="<=")] = (5.0, 10.0)
+    push_velocity: Annotated[float, NON_NEGATIVE] = 0.5  # m/s, uniform ± added to the base's x and y velocity
 
 
 @dataclass(frozen=True)
@@ -102,55 +116,78 @@ class TerrainConfig:
     """The ground: a plane, or a heightfield grid of tiles (rows: difficulty levels; columns: types)."""
 
     kind: Literal["plane", "grid"] = "plane"
-    tile_size: float = 8.0  # m, side of a square tile
-    num_levels: int = 10  # rows, difficulty 0 (easiest) .. num_levels − 1
-    num_cols: int = 18  # columns, shared out among the types by `proportions`
-    proportions: dict[str, float] = field(default_factory=lambda: {"flat": 1.0})
-    border: float = 2.0  # m of flat ground around the grid
-    resolution: float = 0.1  # m between heightfield samples
-    seed: int = 0
+    tile_size: Annotated[float, POSITIVE] = 8.0  # m, side of a square tile
+    num_levels: Annotated[int, AT_LEAST_ONE] = 10  # rows, difficulty 0 (easiest) .. num_levels − 1
+    num_cols: Annotated[int, AT_LEAST_ONE] = 18  # columns, shared out among the types by `proportions`
+    proportions: Annotated[dict[str, float], NON_NEGATIVE] = field(default_factory=lambda: {"flat": 1.0})
+    border: Annotated[float, NON_NEGATIVE] = 2.0  # m of flat ground around the grid
+    resolution: Annotated[float, Range(gt=0, le="tile_size")] = 0.1  # m between heightfield samples
+    seed: Annotated[int, NON_NEGATIVE] = 0
     curriculum: bool = True  # promote/demote levels by distance walked; else spread uniformly
-    max_init_level: int = 3  # with the curriculum, robots start on levels 0..max_init_level
+    # with the curriculum, robots start on levels 0..max_init_level
+    max_init_level: Annotated[int, NON_NEGATIVE] = 3
 
 
 @dataclass(frozen=True)
 class EvalConfig:
     """The fixed-seed evaluation of `locomotion eval`."""
 
-    commands: tuple[tuple[float, float, float], ...] = ((0.5, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-    envs_per_command: int = 16
-    duration_s: float = 10.0
-    warmup_s: float = 1.0  # tracking errors count after this settling time
-    seed: int = 0
+    commands: Annotated[tuple[tuple[float, float, float], ...], FINITE] = (
+        (0.5, 0.0, 0.0),
+        (1.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+    )
+    envs_per_command: Annotated[int, AT_LEAST_ONE] = 16
+    duration_s: Annotated[float, POSITIVE] = 10.0
+    # tracking errors count after this settling time
+    warmup_s: Annotated[float, Range(ge=0, lt="duration_s")] = 1.0
+    seed: Annotated[int, NON_NEGATIVE] = 0
     # --terrain-matrix: every tile type × level, this command, for this long; success means no
     # fall and a progress of at least `success_progress` of the commanded distance.
-    terrain_command: tuple[float, float, float] = (0.6, 0.0, 0.0)
-    terrain_duration_s: float = 5.0
-    terrain_envs_per_cell: int = 4
-    success_progress: float = 0.5
+    terrain_command: Annotated[tuple[float, float, float], FINITE] = (0.6, 0.0, 0.0)
+    terrain_duration_s: Annotated[float, POSITIVE] = 5.0
+    terrain_envs_per_cell: Annotated[int, AT_LEAST_ONE] = 4
+    success_progress: Annotated[float, FRACTION] = 0.5
+
+
+# rsl_rl's activations (`rsl_rl.utils.resolve_nn_activation`)
+Activation = Literal[
+    "elu",
+    "selu",
+    "relu",
+    "crelu",
+    "lrelu",
+    "tanh",
+    "sigmoid",
+    "softplus",
+    "gelu",
+    "swish",
+    "mish",
+    "identity",
+]
 
 
 @dataclass(frozen=True)
 class PPOConfig:
     """rsl_rl PPO and its actor-critic; the names are rsl_rl's."""
 
-    num_steps_per_env: int = 24
-    save_interval: int = 50
-    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
-    critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
-    activation: str = "elu"
-    init_noise_std: float = 1.0
+    num_steps_per_env: Annotated[int, AT_LEAST_ONE] = 24
+    save_interval: Annotated[int, AT_LEAST_ONE] = 50
+    actor_hidden_dims: Annotated[tuple[int, ...], AT_LEAST_ONE] = (512, 256, 128)
+    critic_hidden_dims: Annotated[tuple[int, ...], AT_LEAST_ONE] = (512, 256, 128)
+    activation: Activation = "elu"
+    init_noise_std: Annotated[float, POSITIVE] = 1.0
     obs_normalization: bool = True
-    learning_rate: float = 1.0e-3
-    num_learning_epochs: int = 5
-    num_mini_batches: int = 4
-    clip_param: float = 0.2
-    gamma: float = 0.99
-    lam: float = 0.95
-    value_loss_coef: float = 1.0
-    entropy_coef: float = 0.01
-    desired_kl: float = 0.01
-    max_grad_norm: float = 1.0
+    learning_rate: Annotated[float, POSITIVE] = 1.0e-3
+    num_learning_epochs: Annotated[int, AT_LEAST_ONE] = 5
+    num_mini_batches: Annotated[int, AT_LEAST_ONE] = 4
+    clip_param: Annotated[float, POSITIVE] = 0.2
+    gamma: Annotated[float, DISCOUNT] = 0.99
+    lam: Annotated[float, FRACTION] = 0.95
+    value_loss_coef: Annotated[float, NON_NEGATIVE] = 1.0
+    entropy_coef: Annotated[float, NON_NEGATIVE] = 0.01
+    desired_kl: Annotated[float, POSITIVE] = 0.01
+    max_grad_norm: Annotated[float, POSITIVE] = 1.0
     schedule: Literal["adaptive", "fixed"] = "adaptive"
     compile: bool = False  # torch.compile the actor and critic (rsl_rl's option; slow to start)
 
@@ -160,36 +197,45 @@ class OffPolicyConfig:
     """What SAC and TD3 share (`locomotion/algos/`). Defaults follow FastTD3 / FastSAC (Seo et al.,
     2025): thousands of envs, large batches, several updates per env step, replay on the device."""
 
-    steps_per_iteration: int = 4  # env steps of all envs per iteration, then their gradient updates
-    updates_per_step: int = 2  # gradient updates per env step (of all envs)
-    batch_size: int = 32768  # transitions per gradient update
-    buffer_steps: int = 4096  # steps kept per env: capacity = buffer_steps × num_envs transitions
-    learning_starts: int = 10  # env steps collected before the first update; must exceed n_step
-    n_step: int = 1  # n of the n-step return; a window stops at its first done
-    gamma: float = 0.99  # discount per env step
-    tau: float = 0.1  # Polyak rate of the target networks: θ' ← τ θ + (1 − τ) θ'
-    actor_learning_rate: float = 3.0e-4
-    critic_learning_rate: float = 3.0e-4
-    weight_decay: float = 0.1  # AdamW's, for the actor and the critics
-    max_grad_norm: float = 0.0  # clip each network's gradient norm to this; 0: no clipping
-    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
-    critic_hidden_dims: tuple[int, ...] = (1024, 512, 256)  # each of the two Q networks
+    # env steps of all envs per iteration, then their gradient updates
+    steps_per_iteration: Annotated[int, AT_LEAST_ONE] = 4
+    updates_per_step: Annotated[int, NON_NEGATIVE] = 2  # gradient updates per env step (of all envs)
+    batch_size: Annotated[int, AT_LEAST_ONE] = 32768  # transitions per gradient update
+    # steps kept per env: capacity = buffer_steps × num_envs transitions
+    buffer_steps: Annotated[int, AT_LEAST_ONE] = 4096
+    # env steps collected before the first update; must exceed n_step
+    learning_starts: Annotated[int, Range(gt="n_step", le="buffer_steps")] = 10
+    n_step: Annotated[int, AT_LEAST_ONE] = 1  # n of the n-step return; a window stops at its first done
+    gamma: Annotated[float, DISCOUNT] = 0.99  # discount per env step
+    tau: Annotated[float, DISCOUNT] = 0.1  # Polyak rate of the target networks: θ' ← τ θ + (1 − τ) θ'
+    actor_learning_rate: Annotated[float, POSITIVE] = 3.0e-4
+    critic_learning_rate: Annotated[float, POSITIVE] = 3.0e-4
+    weight_decay: Annotated[float, NON_NEGATIVE] = 0.1  # AdamW's, for the actor and the critics
+    # clip each network's gradient norm to this; 0: no clipping
+    max_grad_norm: Annotated[float, NON_NEGATIVE] = 0.0
+    actor_hidden_dims: Annotated[tuple[int, ...], AT_LEAST_ONE] = (512, 256, 128)
+    # each of the two Q networks
+    critic_hidden_dims: Annotated[tuple[int, ...], AT_LEAST_ONE] = (1024, 512, 256)
     activation: Literal["relu", "elu", "silu", "tanh"] = "relu"
-    action_bound: float = 1.0  # actions are tanh-bounded in ±action_bound; q* = q0 + action_scale · a
+    # actions are tanh-bounded in ±action_bound; q* = q0 + action_scale · a
+    action_bound: Annotated[float, POSITIVE] = 1.0
     obs_normalization: bool = True  # running mean/variance of the actor's and the critics' inputs
     bf16: bool = False  # bfloat16 autocast of the losses' forward passes
     compile: bool = False  # torch.compile the losses (slow to start; for long GPU runs)
-    save_interval: int = 100  # iterations between checkpoints
+    save_interval: Annotated[int, AT_LEAST_ONE] = 100  # iterations between checkpoints
 
 
 @dataclass(frozen=True)
 class TD3Config(OffPolicyConfig):
     """TD3 (Fujimoto et al., 2018) with FastTD3's per-env exploration noise."""
 
-    policy_delay: int = 2  # d: the actor and the targets update every d critic updates
-    exploration_std: tuple[float, float] = (0.2, 0.8)  # per-env σ, drawn at each reset; × action_bound
-    smoothing_std: float = 0.2  # σ of the target-policy smoothing noise ε; × action_bound
-    smoothing_clip: float = 0.5  # c: ε is clipped to ±c; × action_bound
+    # d: the actor and the targets update every d critic updates
+    policy_delay: Annotated[int, AT_LEAST_ONE] = 2
+    # per-env σ, drawn at each reset; × action_bound
+    exploration_std: Annotated[tuple[float, float], Range(ge=0, ordered="<=")] = (0.2, 0.8)
+    # σ of the target-policy smoothing noise ε; × action_bound
+    smoothing_std: Annotated[float, NON_NEGATIVE] = 0.2
+    smoothing_clip: Annotated[float, NON_NEGATIVE] = 0.5  # c: ε is clipped to ±c; × action_bound
 
 
 @dataclass(frozen=True)
@@ -197,9 +243,10 @@ class SACConfig(OffPolicyConfig):
     """SAC (Haarnoja et al., 2018) with a tanh-squashed Gaussian and an automatic temperature
     (target entropy −|A|)."""
 
-    temperature_learning_rate: float = 3.0e-4
-    init_temperature: float = 0.001  # α at the start
-    log_std_range: tuple[float, float] = (-5.0, 2.0)  # the pre-tanh Gaussian's log σ is squashed into this
+    temperature_learning_rate: Annotated[float, POSITIVE] = 3.0e-4
+    init_temperature: Annotated[float, POSITIVE] = 0.001  # α at the start
+    # the pre-tanh Gaussian's log σ is squashed into this
+    log_std_range: Annotated[tuple[float, float], Range(ordered="<")] = (-5.0, 2.0)
 
 
 @dataclass(frozen=True)
@@ -217,7 +264,7 @@ class TaskConfig:
     rewards: dict[str, RewardTermConfig]
     terminations: dict[str, TerminationTermConfig]
     description: str = ""
-    episode_length_s: float = 20.0
+    episode_length_s: Annotated[float, POSITIVE] = 20.0
     # Clip each step's total reward at zero (legged_gym's trick): early, flailing policies would
     # otherwise learn that ending the episode is cheaper than paying the penalties.
     only_positive_rewards: bool = False

@@ -13,12 +13,13 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import Annotated, TypeVar
 
 import numpy as np
 
 from locomotion.errors import UserInputError, unknown_name
 from locomotion.paths import data_dir, resolve
+from locomotion.ranges import FINITE, NON_NEGATIVE, POSITIVE
 from locomotion.typed import build, read_toml
 
 V = TypeVar("V")
@@ -29,10 +30,10 @@ class ActuatorGroup:
     """PD gains and motor limits shared by the joints that `joints` (a regex) matches."""
 
     joints: str
-    kp: float  # N·m/rad
-    kd: float  # N·m·s/rad
-    effort_limit: float  # N·m
-    velocity_limit: float  # rad/s
+    kp: Annotated[float, NON_NEGATIVE]  # N·m/rad
+    kd: Annotated[float, NON_NEGATIVE]  # N·m·s/rad
+    effort_limit: Annotated[float, POSITIVE]  # N·m
+    velocity_limit: Annotated[float, POSITIVE]  # rad/s
 
 
 @dataclass(frozen=True)
@@ -43,8 +44,8 @@ class RobotDescriptor:
     joints: tuple[str, ...]
     feet: tuple[str, ...]
     fall_bodies: tuple[str, ...]
-    action_scale: float
-    default_pose: dict[str, float]
+    action_scale: Annotated[float, POSITIVE]
+    default_pose: Annotated[dict[str, float], FINITE]
     actuators: dict[str, ActuatorGroup]
     undesired_contact_bodies: tuple[str, ...] = ()  # ground contact here is penalized, not fatal
 
@@ -73,8 +74,6 @@ def load_robot(name_or_path: str | Path) -> RobotDescriptor:
     descriptor = dataclasses.replace(descriptor, mjcf=(path.parent / descriptor.mjcf).resolve())
     if not descriptor.mjcf.is_file():
         raise UserInputError(f"MJCF file not found: {descriptor.mjcf} (named by mjcf in {path})")
-    if descriptor.action_scale <= 0:
-        raise UserInputError(f"action_scale must be positive, got {descriptor.action_scale} in {path}")
     return descriptor
 
 

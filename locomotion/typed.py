@@ -1,12 +1,15 @@
-"""Build frozen dataclasses from parsed TOML, checking every key and type.
+"""Build frozen dataclasses from parsed TOML, checking every key, type and range.
 
-One mechanism serves robot descriptors and task files alike: an unknown key, a missing key or a
-wrongly typed value raises `UserInputError` naming the dotted path of the bad entry.
+One mechanism serves robot descriptors and task files alike: an unknown key, a missing key, a
+wrongly typed value, a non-finite float or a value outside the `Range` declared beside its type
+(`Annotated[float, POSITIVE]`, see `locomotion/ranges.py`) raises `UserInputError` naming the
+dotted path of the bad entry.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -15,6 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from locomotion.errors import UserInputError, unknown_name
+from locomotion.ranges import range_of
 
 T = TypeVar("T")
 
@@ -64,6 +68,12 @@ def convert(tp: Any, value: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     if tp is Any:
         return value
+    if origin is typing.Annotated:
+        value = convert(typing.get_args(tp)[0], value, where)
+        valid = range_of(tp)
+        if valid is not None and not valid.siblings():  # bounds naming other fields: once the table is built
+            valid.check(value, where)
+        return value
     if dataclasses.is_dataclass(tp):
         return _build_dataclass(tp, value, where)
     if origin is typing.Literal:
@@ -91,6 +101,7 @@ def convert(tp: Any, value: Any, where: str) -> Any:
         return {str(k): convert(value_type, v, f"{where}.{k}") for k, v in value.items()}
     if tp is float:
         _expect(isinstance(value, int | float) and not isinstance(value, bool), "a number", value, where)
+        _expect(math.isfinite(value), "a finite number", value, where)
         return float(value)
     if tp is int:
         _expect(isinstance(value, int) and not isinstance(value, bool), "an integer", value, where)
@@ -109,7 +120,7 @@ def convert(tp: Any, value: Any, where: str) -> Any:
 
 def _build_dataclass(cls: Any, value: Any, where: str) -> Any:
     _expect(isinstance(value, Mapping), "a table", value, where)
-    hints = typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     rest = next((f.name for f in fields.values() if f.metadata.get(REST)), None)
     kwargs: dict[str, Any] = {}
@@ -129,7 +140,13 @@ def _build_dataclass(cls: Any, value: Any, where: str) -> Any:
             kwargs[name] = convert(hints[name], value[name], path)
         elif field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
             raise UserInputError(f"Missing key {path!r}")
-    return cls(**kwargs)
+    built = cls(**kwargs)
+    values = {name: getattr(built, name) for name in fields}
+    for name in fields:  # the relations between fields, now that every field has its value
+        valid = range_of(hints[name])
+        if valid is not None and valid.siblings():
+            valid.check(values[name], f"{where}.{name}" if where else name, values)
+    return built
 
 
 def _expect(ok: bool, expected: str, value: Any, where: str) -> None:

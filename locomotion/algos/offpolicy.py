@@ -19,48 +19,13 @@ import torch
 
 from locomotion.algos import ALGORITHMS
 from locomotion.algos.replay_buffer import ReplayBuffer
-from locomotion.config import OffPolicyConfig, SACConfig, TD3Config
+from locomotion.config import OffPolicyConfig
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError, unknown_name
 from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import save_atomic
 from locomotion.train.distributed import any_rank, broadcast_modules, init_process_group, ranks
 from locomotion.train.logger import EpisodeReturns, LearnerDiverged, RunWriter, device_clock
-
-
-def check_config(cfg: OffPolicyConfig, name: str) -> None:
-    """The values that types alone do not rule out; an error names the key and its value."""
-    rules = [
-        ("steps_per_iteration", cfg.steps_per_iteration >= 1, ">= 1"),
-        ("updates_per_step", cfg.updates_per_step >= 0, ">= 0"),
-        ("batch_size", cfg.batch_size >= 1, ">= 1"),
-        ("n_step", cfg.n_step >= 1, ">= 1"),
-        (
-            "learning_starts",
-            cfg.n_step < cfg.learning_starts <= cfg.buffer_steps,
-            "in (n_step, buffer_steps]",
-        ),
-        ("gamma", 0 < cfg.gamma <= 1, "in (0, 1]"),
-        ("tau", 0 < cfg.tau <= 1, "in (0, 1]"),
-        ("action_bound", cfg.action_bound > 0, "> 0"),
-        ("save_interval", cfg.save_interval >= 1, ">= 1"),
-    ]
-    if isinstance(cfg, TD3Config):
-        low, high = cfg.exploration_std
-        rules += [
-            ("policy_delay", cfg.policy_delay >= 1, ">= 1"),
-            ("exploration_std", 0 <= low <= high, "[low, high] with 0 <= low <= high"),
-            ("smoothing_std", cfg.smoothing_std >= 0, ">= 0"),
-            ("smoothing_clip", cfg.smoothing_clip >= 0, ">= 0"),
-        ]
-    if isinstance(cfg, SACConfig):
-        rules += [
-            ("init_temperature", cfg.init_temperature > 0, "> 0"),
-            ("log_std_range", cfg.log_std_range[0] < cfg.log_std_range[1], "[low, high] with low < high"),
-        ]
-    for key, ok, rule in rules:
-        if not ok:
-            raise UserInputError(f"algo.{name}.{key} must be {rule}, got {getattr(cfg, key)!r}")
 
 
 class Means:
@@ -107,7 +72,6 @@ class OffPolicyRunner:
         if algo not in ALGORITHMS:
             raise unknown_name("algorithm", algo, ALGORITHMS)
         self.cfg: OffPolicyConfig = getattr(env.cfg.algo, algo)
-        check_config(self.cfg, algo)
         self.env, self.name, self.run_dir, self.deadline, self.meta = env, algo, run_dir, deadline, meta
         critic_group = "critic" if "critic" in env.cfg.observations else "policy"
         obs_dims = {g: env.obs[g].shape[1] for g in dict.fromkeys(["policy", critic_group])}

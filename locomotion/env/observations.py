@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
 
 import torch
 
 from locomotion.env.registry import Registry
+from locomotion.ranges import POSITIVE
 from locomotion.rotations import yaw
 
 if TYPE_CHECKING:
@@ -79,7 +80,11 @@ class height_scan:  # lower case: terms are named like functions
     """
 
     def __init__(
-        self, env: LocomotionEnv, *, size: tuple[float, float] = (1.6, 1.0), resolution: float = 0.1
+        self,
+        env: LocomotionEnv,
+        *,
+        size: Annotated[tuple[float, float], POSITIVE] = (1.6, 1.0),
+        resolution: Annotated[float, POSITIVE] = 0.1,
     ):
         xs = torch.arange(-size[0] / 2, size[0] / 2 + 1e-6, resolution, device=env.device)
         ys = torch.arange(-size[1] / 2, size[1] / 2 + 1e-6, resolution, device=env.device)

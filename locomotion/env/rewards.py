@@ -7,12 +7,13 @@ Penalties return positive values and carry negative weights.
 from __future__ import annotations
 
 import re
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
 
 import torch
 
 from locomotion.env.registry import Registry
 from locomotion.errors import UserInputError
+from locomotion.ranges import NON_NEGATIVE, POSITIVE, Range
 
 if TYPE_CHECKING:
     from locomotion.env.env import LocomotionEnv
@@ -22,14 +23,14 @@ register = REWARDS.register
 
 
 @register
-def track_lin_vel_xy(env: LocomotionEnv, *, std: float = 0.5) -> torch.Tensor:
+def track_lin_vel_xy(env: LocomotionEnv, *, std: Annotated[float, POSITIVE] = 0.5) -> torch.Tensor:
     """exp(−‖v*_xy − v_xy‖² / σ²), base frame."""
     error = (env.commands.value[:, :2] - env.state.base_lin_vel[:, :2]).square().sum(dim=1)
     return torch.exp(-error / std**2)
 
 
 @register
-def track_ang_vel_z(env: LocomotionEnv, *, std: float = 0.5) -> torch.Tensor:
+def track_ang_vel_z(env: LocomotionEnv, *, std: Annotated[float, POSITIVE] = 0.5) -> torch.Tensor:
     """exp(−(ω*_z − ω_z)² / σ²)."""
     error = (env.commands.value[:, 2] - env.state.base_ang_vel[:, 2]).square()
     return torch.exp(-error / std**2)
@@ -72,7 +73,9 @@ def action_rate(env: LocomotionEnv) -> torch.Tensor:
 
 
 @register
-def joint_pos_limits(env: LocomotionEnv, *, soft_ratio: float = 0.9) -> torch.Tensor:
+def joint_pos_limits(
+    env: LocomotionEnv, *, soft_ratio: Annotated[float, Range(gt=0, le=1)] = 0.9
+) -> torch.Tensor:
     """Σ distance outside the soft limits, which are the joint range shrunk about its middle."""
     limits = env.state.joint_limits  # [nj, 2]
     middle, half = limits.mean(dim=1), 0.5 * (limits[:, 1] - limits[:, 0]) * soft_ratio
@@ -96,14 +99,16 @@ def feet_slip(env: LocomotionEnv) -> torch.Tensor:
 
 
 @register
-def base_height(env: LocomotionEnv, *, target: float) -> torch.Tensor:
+def base_height(env: LocomotionEnv, *, target: Annotated[float, POSITIVE]) -> torch.Tensor:
     """(h − h*)², h measured from the ground under the base."""
     ground = env.ground_height(env.state.base_pos[:, :2])
     return (env.state.base_pos[:, 2] - ground - target).square()
 
 
 @register
-def stand_still(env: LocomotionEnv, *, command_threshold: float = 0.1) -> torch.Tensor:
+def stand_still(
+    env: LocomotionEnv, *, command_threshold: Annotated[float, NON_NEGATIVE] = 0.1
+) -> torch.Tensor:
     """Σ |q − q_default| while the command is (near) zero."""
     still = env.commands.value.norm(dim=1) < command_threshold
     deviation = (env.state.joint_pos - env.state.default_joint_pos).abs().sum(dim=1)
@@ -123,7 +128,13 @@ class feet_air_time:
     Rewards long steps, so the gait lifts its feet; zero when standing still.
     """
 
-    def __init__(self, env: LocomotionEnv, *, threshold: float = 0.4, command_threshold: float = 0.1):
+    def __init__(
+        self,
+        env: LocomotionEnv,
+        *,
+        threshold: Annotated[float, NON_NEGATIVE] = 0.4,
+        command_threshold: Annotated[float, NON_NEGATIVE] = 0.1,
+    ):
         self.threshold = threshold
         self.command_threshold = command_threshold
         self.air_time = torch.zeros_like(env.state.foot_contact, dtype=torch.float32)  # [N, n_feet]

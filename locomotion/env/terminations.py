@@ -6,11 +6,12 @@ truncates at `episode_length_s`, and the learner bootstraps from the value there
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
 
 import torch
 
 from locomotion.env.registry import Registry
+from locomotion.ranges import FINITE, POSITIVE
 from locomotion.rotations import tilt
 
 if TYPE_CHECKING:
@@ -27,13 +28,13 @@ def fall_contact(env: LocomotionEnv) -> torch.Tensor:
 
 
 @register
-def bad_orientation(env: LocomotionEnv, *, limit: float = 1.0) -> torch.Tensor:
+def bad_orientation(env: LocomotionEnv, *, limit: Annotated[float, POSITIVE] = 1.0) -> torch.Tensor:
     """The base tilts more than `limit` rad from upright."""
     return tilt(env.state.base_quat) > limit
 
 
 @register
-def base_too_low(env: LocomotionEnv, *, min_height: float) -> torch.Tensor:
+def base_too_low(env: LocomotionEnv, *, min_height: Annotated[float, FINITE]) -> torch.Tensor:
     """The base is less than `min_height` m above the ground."""
     ground = env.ground_height(env.state.base_pos[:, :2])
     return env.state.base_pos[:, 2] - ground < min_height

@@ -13,8 +13,8 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from locomotion.algos.offpolicy import Means, OffPolicyRunner, check_config
-from locomotion.config import SACConfig, TD3Config, load_task
+from locomotion.algos.offpolicy import Means, OffPolicyRunner
+from locomotion.config import load_task
 from locomotion.deploy import read_spec
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
@@ -201,17 +201,21 @@ def test_a_checkpoint_of_another_algorithm_does_not_resume(td3_env, tmp_path):
         runner.restore({"meta": {"algo": "sac"}, "iter": 0}, tmp_path / "model_0.pt")
 
 
-def test_bad_values_are_named():
+def test_bad_values_are_named_when_the_task_is_built():
     with pytest.raises(
-        UserInputError, match=r"algo.td3.learning_starts must be in \(n_step, buffer_steps\], got 3"
+        UserInputError,
+        match=r"algo.td3.learning_starts must be in \(n_step = 3, buffer_steps = 4096\], got 3",
     ):
-        check_config(TD3Config(n_step=3, learning_starts=3), "td3")
-    with pytest.raises(UserInputError, match=r"algo.td3.exploration_std .* got \(0.5, 0.1\)"):
-        check_config(TD3Config(exploration_std=(0.5, 0.1)), "td3")
+        load_task("go1-flat", ("algo.td3.n_step=3", "algo.td3.learning_starts=3"))
+    with pytest.raises(
+        UserInputError,
+        match=r"algo.td3.exploration_std must be \[lo, hi\] with 0 <= lo <= hi, got \[0.5, 0.1\]",
+    ):
+        load_task("go1-flat", ("algo.td3.exploration_std=[0.5, 0.1]",))
     with pytest.raises(UserInputError, match=r"algo.sac.gamma must be in \(0, 1\], got 1.5"):
-        check_config(SACConfig(gamma=1.5), "sac")
+        load_task("go1-flat", ("algo.sac.gamma=1.5",))
     with pytest.raises(UserInputError, match=r"algo.td3.smoothing_clip must be >= 0, got -0.1"):
-        check_config(TD3Config(smoothing_clip=-0.1), "td3")
+        load_task("go1-flat", ("algo.td3.smoothing_clip=-0.1",))
 
 
 def test_means_weigh_each_value_by_its_samples_and_drop_keys_without_any():
