@@ -1,9 +1,15 @@
-"""Starting the viser server: on the asked-for host and port only, or one clear error."""
+"""Starting the viser server: on the asked-for host and port only, or one clear error.
+
+The viewer has no authentication: whoever reaches its port watches the robots and steers them. It
+listens on 127.0.0.1 unless told otherwise; any other address gets a one-line warning.
+"""
 
 from __future__ import annotations
 
 import errno
+import ipaddress
 import socket
+import sys
 
 import viser
 
@@ -31,7 +37,23 @@ def check_bindable(host: str, port: int) -> None:
             raise UserInputError(f"Cannot listen on {host} port {port}: {e.strerror}") from None
 
 
+def is_loopback(host: str) -> bool:
+    """Whether every address `host` names is this machine's own (127.0.0.0/8, ::1)."""
+    try:
+        addresses = {str(info[4][0]) for info in socket.getaddrinfo(host, None)}
+        return bool(addresses) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addresses)
+    except (socket.gaierror, ValueError):
+        return False
+
+
 def start_server(host: str, port: int) -> viser.ViserServer:
     """A running viser server (z up, as MuJoCo) on `host`:`port`; port 0 takes any free one."""
     check_bindable(host, port)
-    return viser.ViserServer(host=host, port=port, verbose=False)
+    server = viser.ViserServer(host=host, port=port, verbose=False)
+    if not is_loopback(host):
+        print(
+            f"warning: the viewer on {host} has no authentication: anyone who can reach port "
+            f"{server.get_port()} can watch and steer it (the default, 127.0.0.1, is this machine only)",
+            file=sys.stderr,
+        )
+    return server

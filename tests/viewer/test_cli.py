@@ -33,6 +33,80 @@ def test_a_missing_or_foreign_file_is_a_one_line_error(tmp_path, capsys):
     assert "is not a locomotion rollout" in _one_line_error(capsys, "replay")
 
 
+def _edited(recording, tmp_path, **changes) -> str:
+    """`recording` saved again with some of its arrays replaced."""
+    with np.load(recording) as data:
+        arrays = dict(data) | {name: np.asarray(value) for name, value in changes.items()}
+    path = tmp_path / "edited.npz"
+    np.savez(path, **arrays)
+    return str(path)
+
+
+def _scene_xml(recording) -> str:
+    return Rollout.load(recording).scene_xml
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"scene_xml": "<mujoco><worldbody>"}, "its scene_xml is not well-formed XML"),
+        ({"scene_xml": "<mujoco><worldbody><geom size='x'/></worldbody></mujoco>"}, "does not compile: "),
+        ({"policy_dt": np.array([0.02, 0.02])}, "policy_dt must be one value (a number), got an array"),
+        ({"policy_dt": -0.02}, "policy_dt must be a number > 0, got -0.02"),
+        ({"reward_names": np.zeros(3)}, "reward_names must be a list of names, got an array of float64"),
+        ({"version": "one"}, "version must be one value (a number), got an array of <U3"),
+    ],
+    ids=["not-xml", "not-mjcf", "dt-array", "dt-negative", "names-numbers", "version-text"],
+)
+def test_a_malformed_rollout_is_a_one_line_error(recording, tmp_path, capsys, changes, message):
+    path = _edited(recording, tmp_path, **changes)
+    assert main(["replay", path]) == 2
+    assert message in _one_line_error(capsys, "replay")
+
+
+def test_a_rollout_that_does_not_fit_its_scene_is_a_one_line_error(recording, tmp_path, capsys):
+    rollout = Rollout.load(recording)
+    fewer_bodies = rollout.body_pos[:, :, :-1]
+    path = _edited(recording, tmp_path, body_pos=fewer_bodies, body_quat=rollout.body_quat[:, :, :-1])
+    assert main(["replay", path]) == 2
+    nbody = rollout.body_pos.shape[2]
+    assert (
+        f"its scene does not fit its arrays: the scene has {nbody} bodies, the file {nbody - 1}"
+        in _one_line_error(capsys, "replay")
+    )
+    path = _edited(recording, tmp_path, body_quat=rollout.body_quat[:, :, :-1])
+    assert main(["replay", path]) == 2
+    assert f"body_quat has {nbody - 1} bodies where {nbody} were expected" in _one_line_error(
+        capsys, "replay"
+    )
+    path = _edited(recording, tmp_path, foot_contact=rollout.foot_contact.astype(np.float32))
+    assert main(["replay", path]) == 2
+    assert "foot_contact must be [steps, robots, feet], got an array of float32" in _one_line_error(
+        capsys, "replay"
+    )
+
+
+@pytest.mark.parametrize(
+    "element",
+    [
+        '<include file="{secret}"/>',
+        '<asset><mesh name="m" file="{secret}"/></asset>',
+        '<asset><texture name="t" type="cube" fileup="{secret}"/></asset>',
+        '<asset><hfield name="h" file="{secret}"/></asset>',
+        '<deformable><skin name="s" file="{secret}"/></deformable>',
+    ],
+    ids=["include", "mesh", "texture", "hfield", "skin"],
+)
+def test_a_rollout_whose_scene_names_a_file_is_refused_unread(recording, tmp_path, capsys, element):
+    secret = tmp_path / "secret.xml"  # were it opened, its parse error would be the message
+    secret.write_text("<not mjcf")
+    xml = _scene_xml(recording).replace("<worldbody>", element.format(secret=secret) + "<worldbody>", 1)
+    assert main(["replay", _edited(recording, tmp_path, scene_xml=xml)]) == 2
+    error = _one_line_error(capsys, "replay")
+    assert "its scene_xml names a file to read, <" in error and f"={str(secret)!r}>" in error
+    assert error.endswith("a rollout's scene must be self-contained, and this one is not opened")
+
+
 @pytest.fixture
 def busy_port():
     """A port of 127.0.0.1 that something already listens on."""

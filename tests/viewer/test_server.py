@@ -40,3 +40,18 @@ def test_a_port_in_use_is_a_clear_error():
 def test_an_unknown_host_is_a_clear_error():
     with pytest.raises(UserInputError, match=r"Cannot listen on host 'no-such-host\.invalid'"):
         start_server("no-such-host.invalid", 0)
+
+
+def test_a_host_other_than_loopback_gets_a_one_line_warning(capsys):
+    for host in ("127.0.0.1", "localhost"):
+        start_server(host, 0).stop()
+        assert capsys.readouterr().err == ""
+    server = start_server("0.0.0.0", 0)
+    try:
+        warning = capsys.readouterr().err.splitlines()
+        assert warning == [
+            f"warning: the viewer on 0.0.0.0 has no authentication: anyone who can reach port "
+            f"{server.get_port()} can watch and steer it (the default, 127.0.0.1, is this machine only)"
+        ]
+    finally:
+        server.stop()
