@@ -75,8 +75,7 @@ def run_ablation(ablation: Ablation) -> Path:
             if (run_dir / DONE).exists():
                 print(f"[ablate] {ablation.label(value)} seed {seed}: finished earlier, skipped")
                 continue
-            shutil.rmtree(run_dir, ignore_errors=True)
-            run_dir.mkdir(parents=True)
+            shutil.rmtree(run_dir, ignore_errors=True)  # `train` makes it afresh
             _train_and_evaluate(ablation, value, seed, run_dir)
     return write_report(ablation)
 

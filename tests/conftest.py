@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import csv
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
@@ -55,6 +60,55 @@ def run_cli(*args: str, cwd=None, timeout: float = 300) -> subprocess.CompletedP
         timeout=timeout,
         cwd=cwd,
     )
+
+
+# Training that takes a fraction of a second per iteration on the CPU: small networks, short rollouts,
+# one update per iteration. For tests of what happens around iterations, not of learning.
+FAST_PPO = tuple(
+    arg
+    for setting in (
+        "algo.ppo.num_steps_per_env=4",
+        "algo.ppo.actor_hidden_dims=[32, 32]",
+        "algo.ppo.critic_hidden_dims=[32, 32]",
+        "algo.ppo.num_learning_epochs=1",
+        "algo.ppo.num_mini_batches=1",
+    )
+    for arg in ("--set", setting)
+)
+
+
+def start_cli(*args: str, logs: Path) -> subprocess.Popen:
+    """Start `locomotion ARGS` in a fresh process, its stdout and stderr going (unbuffered) to
+    `logs`/stdout and `logs`/stderr, to be read while it runs."""
+    logs.mkdir(parents=True, exist_ok=True)
+    with open(logs / "stdout", "w") as out, open(logs / "stderr", "w") as err:
+        return subprocess.Popen(
+            [sys.executable, "-m", "locomotion", *map(str, args)],
+            stdout=out,
+            stderr=err,
+            env=os.environ | {"PYTHONUNBUFFERED": "1"},
+            # As at a terminal. A suite run as a background job inherits SIGINT ignored, and so would
+            # the command, which Ctrl-C could then not stop.
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )
+
+
+def wait_until(done: Callable[[], bool], process: subprocess.Popen, what: str, timeout: float = 180) -> None:
+    """Poll `done` every 20 ms until it holds; fail if the process exits first or time runs out."""
+    deadline = time.monotonic() + timeout
+    while not done():
+        assert process.poll() is None, f"the process exited (code {process.returncode}) before {what}"
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.02)
+
+
+def logged_iterations(run_dir: Path, tag: str = "Loss/value") -> list[int]:
+    """The iterations of `tag`'s rows in metrics.csv, in file order (complete lines only)."""
+    path = run_dir / "metrics.csv"
+    if not path.exists():
+        return []
+    lines = [line for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")]
+    return [int(row["iteration"]) for row in csv.DictReader(lines) if row["tag"] == tag]
 
 
 @pytest.fixture(scope="session")

@@ -25,6 +25,7 @@ from locomotion.errors import UserInputError, unknown_name
 from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import save_atomic
 from locomotion.train.distributed import any_rank, broadcast_modules, init_process_group, ranks
+from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import EpisodeReturns, LearnerDiverged, RunWriter, device_clock
 
 
@@ -68,11 +69,14 @@ class OffPolicyRunner:
         deadline: float | None,
         meta: dict[str, Any],
         graph: bool = True,
+        interrupt: Interrupt | None = None,
     ):
         if algo not in ALGORITHMS:
             raise unknown_name("algorithm", algo, ALGORITHMS)
         self.cfg: OffPolicyConfig = getattr(env.cfg.algo, algo)
         self.env, self.name, self.run_dir, self.deadline, self.meta = env, algo, run_dir, deadline, meta
+        self.interrupt = interrupt
+        self.purge_step: int | None = None
         critic_group = "critic" if "critic" in env.cfg.observations else "policy"
         obs_dims = {g: env.obs[g].shape[1] for g in dict.fromkeys(["policy", critic_group])}
         self.algo = ALGORITHMS[algo](
@@ -120,6 +124,10 @@ class OffPolicyRunner:
             raise UserInputError(f"Checkpoint {path} does not fit this task: {first_line}") from None
         self.current_learning_iteration = checkpoint["iter"] + 1
 
+    def purge_logs_from(self, iteration: int) -> None:
+        """A resumed run's TensorBoard hides the events a killed run logged at `iteration` and after."""
+        self.purge_step = iteration
+
     def save(self, iteration: int) -> None:
         checkpoint = self.algo.state_dict() | {
             "iter": iteration,
@@ -130,13 +138,14 @@ class OffPolicyRunner:
 
     def learn(self, iterations: int, init_at_random_ep_len: bool = False) -> None:
         """Run `iterations` iterations, or until the deadline; checkpoint every `save_interval`
-        iterations and after the last. A non-finite loss raises `LearnerDiverged` before any save."""
+        iterations, after the last and after the one a signal interrupted (then raising `Interrupted`).
+        A non-finite loss raises `LearnerDiverged` before any save."""
         env = self.env
         if init_at_random_ep_len:  # spreads the time limits out, as rsl_rl's runner does for PPO
             env.episode_length.copy_(torch.randint_like(env.episode_length, env.max_episode_steps))
         broadcast_modules(self.algo.checkpointed_modules())  # every rank starts from rank 0's networks
         main = ranks().is_main  # only rank 0 logs and checkpoints
-        writer = RunWriter(str(self.run_dir)) if main else None
+        writer = RunWriter(str(self.run_dir), self.purge_step) if main else None
         self.obs.update_(env.obs)  # a resume reset the envs
         self.reset.fill_(True)  # every episode is new
         first, last = self.current_learning_iteration, self.current_learning_iteration + iterations - 1
@@ -146,10 +155,14 @@ class OffPolicyRunner:
                 out_of_time = any_rank(
                     self.deadline is not None and time.monotonic() >= self.deadline, env.device
                 )
-                if main and (it % self.cfg.save_interval == 0 or it == last or out_of_time):
+                stop = self.interrupt
+                interrupted = stop is not None and any_rank(stop.requested, env.device)
+                if main and (it % self.cfg.save_interval == 0 or it == last or out_of_time or interrupted):
                     self.save(it)
                 if main:
                     self._progress(it, first, last, scalars)
+                if interrupted:
+                    raise Interrupted(it, (stop and stop.signum) or Interrupt.DEFAULT)
                 if out_of_time:
                     break
         finally:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from locomotion.ablate import Ablation, parse_vary, run_ablation
@@ -15,6 +16,7 @@ from locomotion.cli.common import (
     positive_float,
 )
 from locomotion.config import load_task
+from locomotion.train.interrupt import Interrupted
 
 DEFAULT_ITERATIONS = 500
 
@@ -58,5 +60,13 @@ def run(args: argparse.Namespace) -> None:
         device=device,
         num_envs=num_envs,
     )
-    report = run_ablation(ablation)
+    try:
+        report = run_ablation(ablation)
+    except Interrupted as stop:
+        print(
+            f"\nlocomotion ablate: interrupted ({stop.signal_name}); run the same command again to go on "
+            "(finished runs are skipped, the interrupted one starts over)",
+            file=sys.stderr,
+        )
+        raise SystemExit(128 + stop.signum) from None
     print(f"wrote {report}")

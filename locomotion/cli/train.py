@@ -1,4 +1,7 @@
-"""`locomotion train`: PPO, SAC or TD3 on a task, or the continuation of a killed run with --resume."""
+"""`locomotion train`: PPO, SAC or TD3 on a task, or the continuation of a killed run with --resume.
+
+Ctrl-C or SIGTERM stops after the current iteration with a checkpoint and prints the command that
+continues the run (a second Ctrl-C stops at once); the exit code is 128 + the signal's number."""
 
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ from locomotion.config import load_task, read_config
 from locomotion.env.managers import check_terms
 from locomotion.errors import UserInputError
 from locomotion.train.distributed import rank_device, ranks
+from locomotion.train.interrupt import Interrupted
 from locomotion.train.runner import TrainRequest, train
 
 DEFAULT_ITERATIONS = 1000
@@ -66,6 +70,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint"
     )
     p.add_argument(
+        "--log-git-diff",
+        action="store_true",
+        help="write rsl_rl's git/<repo>.diff into the run: the commit, status and uncommitted diff of "
+        "the repositories the code runs from (off by default: a shared run folder would hold them)",
+    )
+    p.add_argument(
         "--gpus",
         type=positive,
         metavar="K",
@@ -92,8 +102,6 @@ def run(args: argparse.Namespace) -> None:
             raise UserInputError(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
         if any(run_dir.glob("model_*.pt")):
             raise UserInputError(f"{run_dir} already holds checkpoints (model_*.pt); give another --run-dir")
-        if ranks().is_main:  # the other ranks of a torchrun write nothing
-            run_dir.mkdir(parents=True, exist_ok=True)
         algo = args.algo or "ppo"
         request = TrainRequest(
             task,
@@ -105,6 +113,7 @@ def run(args: argparse.Namespace) -> None:
             args.minutes,
             algo=algo,
             graph=not args.eager,
+            log_git_diff=args.log_git_diff,
         )
     where = ranks()
     if where.is_main:
@@ -113,7 +122,17 @@ def run(args: argparse.Namespace) -> None:
             f"Training {request.task.name} with {request.algo.upper()}, {request.num_envs} envs{ranks_text} "
             f"on {request.device} -> {request.run_dir}"
         )
-    last = train(request)
+    try:
+        last = train(request)
+    except Interrupted as stop:
+        if where.is_main:
+            gpus = f" --gpus {where.world_size}" if where.distributed else ""
+            print(
+                f"\nlocomotion train: interrupted ({stop.signal_name}) after iteration {stop.iteration}, "
+                f"saved {stop.checkpoint}\nContinue with:  locomotion train --resume {request.run_dir}{gpus}",
+                file=sys.stderr,
+            )
+        raise SystemExit(128 + stop.signum) from None
     if last is not None:
         print(f"Last checkpoint: {last}")
         print(f"Watch it:  locomotion play {request.task.name} --checkpoint {last}")
@@ -155,6 +174,7 @@ def _resume_request(args: argparse.Namespace) -> TrainRequest:
     run_dir = args.resume
     if not (run_dir / "config.json").is_file():
         raise UserInputError(f"--resume {run_dir}: not a run directory (no config.json)")
+    check_output_dir(run_dir)  # it gets checkpoints and logs
     if args.overrides:
         raise UserInputError("--set cannot change a run being resumed: its config is in config.json")
     task = read_config(run_dir / "config.json")
@@ -182,6 +202,7 @@ def _resume_request(args: argparse.Namespace) -> TrainRequest:
         resume=True,
         algo=algo,
         graph=not args.eager,
+        log_git_diff=args.log_git_diff,
     )
 
 

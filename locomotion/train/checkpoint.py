@@ -32,6 +32,12 @@ def save_atomic(obj: dict[str, Any], path: Path) -> None:
         raise
 
 
+def remove_partial_saves(run_dir: Path) -> None:
+    """Delete the temporary files of saves that a kill cut short (never a checkpoint)."""
+    for tmp in run_dir.glob(".model_*.pt.*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -68,11 +74,32 @@ def _is_exported(path: Path) -> bool:
         return any(name.endswith("/archive_format") or "/code/" in name for name in archive.namelist())
 
 
+def checkpoints(run_dir: Path) -> list[Path]:
+    """The checkpoints `model_<i>.pt` in `run_dir`, newest (highest iteration) first."""
+    found = [(int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := _NAME.fullmatch(p.name))]
+    return [p for _, p in sorted(found, reverse=True)]
+
+
 def latest_checkpoint(run_dir: Path) -> Path:
     """The checkpoint with the highest iteration in `run_dir`."""
-    found = sorted(
-        ((int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := _NAME.fullmatch(p.name))),
-    )
+    found = checkpoints(run_dir)
     if not found:
         raise UserInputError(f"No checkpoint (model_<iteration>.pt) in {run_dir}")
-    return found[-1][1]
+    return found[0]
+
+
+def newest_readable_checkpoint(
+    run_dir: Path, map_location: str = "cpu"
+) -> tuple[Path, dict[str, Any], list[str]] | None:
+    """The newest checkpoint of `run_dir` that loads, with why each newer one was skipped (a kill or
+    a full disk can leave a truncated file); None when `run_dir` holds no checkpoint at all."""
+    found = checkpoints(run_dir)
+    if not found:
+        return None
+    skipped: list[str] = []
+    for path in found:
+        try:
+            return path, load_checkpoint(path, map_location), skipped
+        except UserInputError as e:
+            skipped.append(f"skipped {path.name}: {e}")
+    raise UserInputError(f"No readable checkpoint in {run_dir}: {'; '.join(skipped)}")

@@ -14,6 +14,7 @@ from rsl_rl.utils.logger import Logger
 from torch.utils.tensorboard import SummaryWriter
 
 from locomotion.train.distributed import any_rank
+from locomotion.train.interrupt import Interrupt, Interrupted
 
 # Long format: iteration, wall_time_s, tag, value. wall_time_s counts training time; a resumed run's
 # clock goes on from its last row, so the downtime between a kill and the resume is left out.
@@ -33,12 +34,16 @@ class BudgetReached(Exception):
 
 
 class RunWriter(LogWriter):
-    """rsl_rl's log writer: every scalar goes to TensorBoard and to `metrics.csv`."""
+    """rsl_rl's log writer: every scalar goes to TensorBoard and to `metrics.csv`.
 
-    def __init__(self, log_dir: str):
+    A resumed run passes `purge_step`, the iteration it resumes at: TensorBoard then hides the
+    events of that step and later ones which a killed run had logged (`truncate_metrics` drops
+    them from metrics.csv), so the curves do not overlap."""
+
+    def __init__(self, log_dir: str, purge_step: int | None = None):
         path = Path(log_dir) / METRICS_CSV
         self._start = time.monotonic() - _logged_seconds(path)
-        self._tensorboard = SummaryWriter(log_dir=log_dir, flush_secs=10)
+        self._tensorboard = SummaryWriter(log_dir=log_dir, flush_secs=10, purge_step=purge_step)
         self._file = open(path, "a", newline="")  # noqa: SIM115  (open for the run)
         self._csv = csv.writer(self._file)
         if self._file.tell() == 0:
@@ -51,7 +56,9 @@ class RunWriter(LogWriter):
             self._csv.writerow([global_step, f"{elapsed:.3f}", tag, f"{float(scalar_value):.6g}"])
 
     def end_iteration(self) -> None:
+        """Flush both, so that a kill loses no iteration that a checkpoint holds."""
         self._file.flush()
+        self._tensorboard.flush()
 
     def stop(self) -> None:
         self._tensorboard.close()
@@ -135,12 +142,26 @@ class EpisodeReturns:
 class ProgressLogger(Logger):
     """rsl_rl's logger set-up (writer, code state), with our own per-iteration `log`: one progress
     line instead of rsl_rl's block, scalars that were summed on the device during the iteration,
-    a stop on a diverged learner, and `BudgetReached` when time is up."""
+    a stop on a diverged learner, `BudgetReached` when time is up and `Interrupted` after a signal.
 
-    def __init__(self, *args, task_name: str, deadline: float | None, **kwargs):
+    rsl_rl's code state (`git/<repo>.diff`: the commit, status and uncommitted diff of each
+    repository it finds above rsl_rl's and our package) is written only with `log_git_diff`: a run
+    directory is often shared, and the diff holds whatever else was being worked on."""
+
+    def __init__(
+        self,
+        *args,
+        task_name: str,
+        deadline: float | None,
+        interrupt: Interrupt | None = None,
+        log_git_diff: bool = False,
+        **kwargs,
+    ):
         super().__init__(*args, **kwargs)
         self.task_name = task_name
         self.deadline = deadline  # time.monotonic() at which to stop, or None
+        self.interrupt = interrupt
+        self.log_git_diff = log_git_diff
         self._interactive = sys.stdout.isatty()
         self._last_print = 0.0
         self._mean_reward: float | None = None
@@ -182,8 +203,13 @@ class ProgressLogger(Logger):
                 self.writer.add_scalar(tag, value, it)
             self.writer.end_iteration()
             self._print_progress(it, start_it, total_it, steps / (collect_time + learn_time))
+        if self.interrupt is not None and any_rank(self.interrupt.requested, self.device):
+            raise Interrupted(it, self.interrupt.signum or Interrupt.DEFAULT)
         if any_rank(self.deadline is not None and time.monotonic() >= self.deadline, self.device):
             raise BudgetReached(it)
+
+    def _store_code_state(self) -> list[str]:
+        return super()._store_code_state() if self.log_git_diff else []
 
     def _print_progress(self, it: int, start_it: int, total_it: int, steps_per_s: float) -> None:
         done = it + 1 - start_it

@@ -1,10 +1,10 @@
 """`train`: PPO through rsl_rl's OnPolicyRunner, or SAC and TD3 (`locomotion/algos/`), with atomic
-checkpoints, safe resume and a time budget.
+checkpoints, safe resume, a time budget and a checkpoint on Ctrl-C or SIGTERM.
 
 A run directory holds:
   config.json   the resolved task config          run.json     algorithm, seed, envs, device
   model_<i>.pt  checkpoints after iteration i      metrics.csv  every logged scalar
-  events.*      TensorBoard                        git/         code state, from rsl_rl
+  events.*      TensorBoard                        git/         code state, from rsl_rl (--log-git-diff)
 """
 
 from __future__ import annotations
@@ -26,8 +26,14 @@ from locomotion.config import TaskConfig, save_config
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 from locomotion.sim.capture import CapturedStep
-from locomotion.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
-from locomotion.train.distributed import init_process_group, ranks
+from locomotion.train.checkpoint import (
+    latest_checkpoint,
+    newest_readable_checkpoint,
+    remove_partial_saves,
+    save_atomic,
+)
+from locomotion.train.distributed import Ranks, init_process_group, ranks
+from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import (
     BudgetReached,
     EpisodeReturns,
@@ -36,6 +42,7 @@ from locomotion.train.logger import (
     truncate_metrics,
 )
 from locomotion.train.ppo import rsl_rl_cfg
+from locomotion.train.run_dir import new_run_dir
 from locomotion.train.vecenv import RslRlVecEnv
 from locomotion.typed import to_dict
 
@@ -56,6 +63,7 @@ class TrainRequest:
     resume: bool = False
     algo: str = "ppo"  # ppo (rsl_rl), sac or td3
     graph: bool = True  # replay each policy step as one CUDA graph (on CUDA); False: eager
+    log_git_diff: bool = False  # rsl_rl's git/<repo>.diff of the code's repositories (PPO)
 
 
 def checkpoint_meta(env: LocomotionEnv, algo: str) -> dict[str, Any]:
@@ -90,7 +98,14 @@ class Runner(OnPolicyRunner):
     current_learning_iteration: int
 
     def __init__(
-        self, env: RslRlVecEnv, run_dir: Path, device: str, deadline: float | None, graph: bool = True
+        self,
+        env: RslRlVecEnv,
+        run_dir: Path,
+        device: str,
+        deadline: float | None,
+        graph: bool = True,
+        interrupt: Interrupt | None = None,
+        log_git_diff: bool = False,
     ):
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks in full
             super().__init__(env, rsl_rl_cfg(env.env.cfg), log_dir=str(run_dir), device=device)
@@ -106,8 +121,11 @@ class Runner(OnPolicyRunner):
             device=device,
             task_name=env.env.cfg.name,
             deadline=deadline,
+            interrupt=interrupt,
+            log_git_diff=log_git_diff,
         )
-        self.add_git_repo_to_log(locomotion.__file__)
+        if log_git_diff:
+            self.add_git_repo_to_log(locomotion.__file__)
         self.episodes = EpisodeReturns(env.num_envs, device)
         self.obs = env.get_observations().clone()  # the policy's input, written in place every step
         self._non_finite = torch.zeros((), dtype=torch.bool, device=device)
@@ -200,10 +218,31 @@ class Runner(OnPolicyRunner):
             raise UserInputError(f"Checkpoint {path} does not fit this task: {first_line}") from None
         self.current_learning_iteration = checkpoint["iter"] + 1
 
+    def purge_logs_from(self, iteration: int) -> None:
+        """A resumed run's TensorBoard hides the events a killed run logged at `iteration` and after."""
+        self.cfg["logger"]["purge_step"] = iteration  # rsl_rl passes the logger table to RunWriter
+
+
+def check_request(request: TrainRequest) -> None:
+    """What the config alone cannot check, because it depends on the number of envs."""
+    ppo = request.task.algo.ppo
+    transitions = request.num_envs * ppo.num_steps_per_env
+    if request.algo == "ppo" and ppo.num_mini_batches > transitions:
+        raise UserInputError(
+            f"algo.ppo.num_mini_batches must be <= num_envs × num_steps_per_env = {transitions}, "
+            f"got {ppo.num_mini_batches}"
+        )
+
 
 def train(request: TrainRequest) -> Path | None:
     """Run (or resume) training; returns the last checkpoint written. Under torchrun every rank
-    calls this with its own envs; only rank 0 writes the run directory (and returns a path)."""
+    calls this with its own envs; only rank 0 writes the run directory (and returns a path).
+
+    A new run's directory is made once its envs and learner are built, and removed again if the
+    run fails before its first checkpoint. Ctrl-C or SIGTERM stops after the current iteration,
+    which is checkpointed, with `Interrupted`. A resume starts from the newest readable checkpoint
+    (from iteration 0 when there is none yet) and drops what was logged after it."""
+    check_request(request)
     run_dir, where = request.run_dir, ranks()
     seed = request.seed + where.rank  # each rank draws its own envs, randomization and exploration
     torch.manual_seed(seed)
@@ -213,47 +252,84 @@ def train(request: TrainRequest) -> Path | None:
         # with rounding far below the noise of RL's gradients.
         torch.set_float32_matmul_precision("high")
     deadline = time.monotonic() + 60 * request.minutes if request.minutes is not None else None
+    interrupt = Interrupt()
     runner: Runner | OffPolicyRunner
     if request.algo == "ppo":
-        runner = Runner(RslRlVecEnv(env), run_dir, env.device, deadline, request.graph)
+        vecenv = RslRlVecEnv(env)
+        runner = Runner(vecenv, run_dir, env.device, deadline, request.graph, interrupt, request.log_git_diff)
     else:  # stops at the deadline by itself; BudgetReached below is PPO's
         meta = checkpoint_meta(env, request.algo)
-        runner = OffPolicyRunner(env, request.algo, run_dir, deadline, meta, request.graph)
+        runner = OffPolicyRunner(env, request.algo, run_dir, deadline, meta, request.graph, interrupt)
     if request.resume:
-        path = latest_checkpoint(run_dir)
-        checkpoint = load_checkpoint(path, map_location=env.device)
+        _resume(runner, env, run_dir, where)
+    with contextlib.ExitStack() as made:
+        if where.is_main and not request.resume:
+            made.enter_context(new_run_dir(run_dir))
+            save_config(request.task, run_dir / "config.json")
+        if where.is_main:
+            _write_run_info(request, env, where)
+        _learn(runner, request, interrupt, where)
+    if not where.is_main:
+        return None
+    print()
+    return latest_checkpoint(run_dir)
+
+
+def _resume(runner: Runner | OffPolicyRunner, env: LocomotionEnv, run_dir: Path, where: Ranks) -> None:
+    """Continue from the newest checkpoint that loads, or from iteration 0 if a kill came before
+    the first; the logs lose what came after it."""
+    found = newest_readable_checkpoint(run_dir, map_location=env.device)
+    if found is None:
+        if where.is_main:
+            print(f"{run_dir} holds no checkpoint yet: starting over at iteration 0")
+    else:
+        path, checkpoint, skipped = found
         runner.restore(checkpoint, path)
         if "curricula" in checkpoint:
             env.load_curriculum_state(checkpoint["curricula"])
         elif where.is_main:  # written before checkpoints held them
             print(f"{path.name} holds no curriculum state: the curricula start over")
         if where.is_main:
-            truncate_metrics(run_dir, checkpoint["iter"])
+            for line in skipped:
+                print(line[0].upper() + line[1:])
             print(f"Resuming {run_dir} from {path.name}: iteration {runner.current_learning_iteration}")
-    elif where.is_main:
-        save_config(request.task, run_dir / "config.json")
+    start = runner.current_learning_iteration
     if where.is_main:
-        run_info = {
-            "algo": request.algo,
-            "task": request.task.name,
-            "seed": request.seed,
-            "num_envs": request.num_envs,  # per rank
-            "world_size": where.world_size,
-            "device": env.device,
-            "graph": request.graph and env.device.startswith("cuda"),
-        }
-        (run_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
+        truncate_metrics(run_dir, start - 1)
+        remove_partial_saves(run_dir)
+    runner.purge_logs_from(start)
 
+
+def _write_run_info(request: TrainRequest, env: LocomotionEnv, where: Ranks) -> None:
+    run_info = {
+        "algo": request.algo,
+        "task": request.task.name,
+        "seed": request.seed,
+        "num_envs": request.num_envs,  # per rank
+        "world_size": where.world_size,
+        "device": env.device,
+        "graph": request.graph and env.device.startswith("cuda"),
+    }
+    (request.run_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
+
+
+def _learn(
+    runner: Runner | OffPolicyRunner, request: TrainRequest, interrupt: Interrupt, where: Ranks
+) -> None:
+    """`runner.learn`, with signals caught between iterations; the iteration that a budget or a
+    signal ended is checkpointed (SAC and TD3 save it themselves)."""
     iterations = request.iterations if request.iterations is not None else 1_000_000_000
     try:
-        runner.learn(iterations, init_at_random_ep_len=True)
-    except BudgetReached as stop:  # raised on every rank at the same iteration
-        assert isinstance(runner, Runner), "only PPO's logger raises BudgetReached"
-        if where.is_main:
+        with interrupt:
+            runner.learn(iterations, init_at_random_ep_len=True)
+    except (BudgetReached, Interrupted) as stop:  # raised on every rank at the same iteration
+        checkpoint = request.run_dir / f"model_{stop.iteration}.pt"
+        if isinstance(runner, Runner) and where.is_main:
             runner.current_learning_iteration = stop.iteration
-            runner.save(str(run_dir / f"model_{stop.iteration}.pt"))
+            runner.save(str(checkpoint))
+        if isinstance(stop, Interrupted):
+            stop.checkpoint = checkpoint if where.is_main else None
+            raise
+    finally:
+        if isinstance(runner, Runner) and runner.logger.writer is not None:
             runner.logger.writer.stop()
-    if not where.is_main:
-        return None
-    print()
-    return latest_checkpoint(run_dir)

@@ -21,6 +21,7 @@ def test_train_writes_checkpoints_logs_and_config(trained_run):
     names = {p.name for p in trained_run.iterdir()}
     assert {"config.json", "run.json", "metrics.csv", "model_0.pt", "model_1.pt"} <= names
     assert any(name.startswith("events.out.tfevents") for name in names)
+    assert "git" not in names  # rsl_rl's diff of the surrounding repositories: only with --log-git-diff
     config = json.loads((trained_run / "config.json").read_text())
     assert config["name"] == "go1-flat" and config["rewards"]["track_lin_vel_xy"]["std"] == 0.5
     assert json.loads((trained_run / "run.json").read_text())["algo"] == "ppo"

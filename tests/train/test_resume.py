@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -11,8 +12,9 @@ import time
 
 import torch
 
+from locomotion.cli import main
 from locomotion.train.checkpoint import latest_checkpoint, load_checkpoint
-from tests.conftest import run_cli
+from tests.conftest import logged_iterations, run_cli
 
 UPDATES_PER_ITERATION = 5 * 4  # PPO epochs × mini-batches
 
@@ -79,3 +81,27 @@ def test_resume_after_sigkill(tmp_path):
     # The training clock went on from the last row before the kill instead of restarting at zero.
     seconds = [float(r["wall_time_s"]) for r in rows]
     assert seconds == sorted(seconds)
+
+
+def test_resume_falls_back_past_an_unreadable_checkpoint(trained_run, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    shutil.copytree(trained_run, run_dir)
+    newest = run_dir / "model_1.pt"
+    newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])  # as a full disk leaves it
+    assert main(["train", "--resume", str(run_dir), "--iterations", "1", "--device", "cpu"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert f"Skipped model_1.pt: {newest} is not a readable checkpoint (corrupt, empty, or holding " in out[1]
+    assert f"Resuming {run_dir} from model_0.pt: iteration 1" in out
+    assert load_checkpoint(newest)["iter"] == 1  # iteration 1 again, written whole this time
+    assert logged_iterations(run_dir) == [0, 1]
+
+
+def test_resume_of_a_run_killed_before_its_first_checkpoint_starts_over(trained_run, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    shutil.copytree(trained_run, run_dir)
+    for checkpoint in run_dir.glob("model_*.pt"):
+        checkpoint.unlink()
+    assert main(["train", "--resume", str(run_dir), "--iterations", "1", "--device", "cpu"]) == 0
+    assert f"{run_dir} holds no checkpoint yet: starting over at iteration 0" in capsys.readouterr().out
+    assert load_checkpoint(run_dir / "model_0.pt")["iter"] == 0
+    assert logged_iterations(run_dir) == [0]  # the killed run's rows are gone

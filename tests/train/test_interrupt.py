@@ -1,0 +1,74 @@
+"""Ctrl-C and SIGTERM during training: the iteration under way finishes and is checkpointed, the command
+that continues the run is printed, and a second Ctrl-C stops at once."""
+
+from __future__ import annotations
+
+import signal
+
+import pytest
+
+from locomotion.train.checkpoint import load_checkpoint
+from tests.conftest import FAST_PPO, logged_iterations, start_cli, wait_until
+
+FAST_TD3 = tuple(
+    arg
+    for setting in (
+        "batch_size=64",
+        "learning_starts=3",
+        "updates_per_step=1",
+        "n_step=2",
+        "buffer_steps=64",
+        "actor_hidden_dims=[32, 32]",
+        "critic_hidden_dims=[32, 32]",
+    )
+    for arg in ("--set", f"algo.td3.{setting}")
+)
+TRAIN = ("train", "go1-flat", "--device", "cpu", "--num-envs", "4", "--iterations", "100000")
+
+
+def _stderr(tmp_path) -> str:
+    return (tmp_path / "logs" / "stderr").read_text()
+
+
+@pytest.mark.parametrize(
+    ("signum", "algo", "extra"),
+    [(signal.SIGINT, "ppo", (*FAST_PPO, "--log-git-diff")), (signal.SIGTERM, "td3", FAST_TD3)],
+    ids=["ctrl-c-ppo", "sigterm-td3"],
+)
+def test_a_signal_checkpoints_the_iteration_and_prints_how_to_resume(tmp_path, signum, algo, extra):
+    run_dir = tmp_path / "run"
+    tag = "Loss/value" if algo == "ppo" else "Perf/steps_per_s"
+    process = start_cli(*TRAIN, "--algo", algo, "--run-dir", run_dir, *extra, logs=tmp_path / "logs")
+    wait_until(lambda: len(logged_iterations(run_dir, tag)) >= 2, process, "iteration 1")
+    process.send_signal(signum)
+    assert process.wait(timeout=120) == 128 + signum
+
+    last = logged_iterations(run_dir, tag)[-1]  # the iteration under way finished, and was logged
+    checkpoint = run_dir / f"model_{last}.pt"
+    name = signal.Signals(signum).name
+    lines = _stderr(tmp_path).splitlines()
+    assert f"{name}: stopping after this iteration, with a checkpoint (again: stop now)" in lines
+    assert f"locomotion train: interrupted ({name}) after iteration {last}, saved {checkpoint}" in lines
+    assert f"Continue with:  locomotion train --resume {run_dir}" in lines
+    assert "Traceback" not in _stderr(tmp_path)
+    assert load_checkpoint(checkpoint)["iter"] == last
+    save_interval = 50 if algo == "ppo" else 100  # the defaults: only 0 and the interrupted one
+    assert last < save_interval
+    assert sorted(p.name for p in run_dir.glob("model_*.pt")) == sorted({"model_0.pt", checkpoint.name})
+    if algo == "ppo":  # rsl_rl's diff of the code's repositories, asked for (where there is one)
+        stdout = (tmp_path / "logs" / "stdout").read_text()
+        assert list((run_dir / "git").glob("*.diff")) or "Could not find git repository" in stdout
+
+
+def test_a_second_ctrl_c_stops_at_once_and_a_run_without_a_checkpoint_leaves_nothing(tmp_path):
+    run_dir = tmp_path / "run"
+    slow = ("--set", "algo.ppo.num_steps_per_env=64")  # iteration 0 takes seconds: time to press twice
+    process = start_cli(*TRAIN, "--run-dir", run_dir, *FAST_PPO, *slow, logs=tmp_path / "logs")
+    wait_until(lambda: any(run_dir.glob("events.out.tfevents.*")), process, "the training loop")
+    process.send_signal(signal.SIGINT)
+    wait_until(lambda: "stopping after this iteration" in _stderr(tmp_path), process, "the first Ctrl-C")
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=60) == 130
+    assert "locomotion train: interrupted" in _stderr(tmp_path).splitlines()
+    assert "saved" not in _stderr(tmp_path) and "Traceback" not in _stderr(tmp_path)
+    assert not run_dir.exists()  # it failed before its first checkpoint: no folder to trip over
