@@ -1,11 +1,13 @@
 """The `locomotion` command. Each subcommand lives in its own module here and registers its parser.
 
-Errors from bad input are one line (no traceback unless --debug) and exit with code 2.
+Errors from bad input are one line (no traceback unless --debug) and exit with code 2. A closed
+stdout pipe (`locomotion list | head`) ends the command quietly, with the exit code of SIGPIPE.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import NoReturn
 
@@ -14,6 +16,7 @@ from locomotion.errors import DeviceError, UserInputError
 from locomotion.train.logger import LearnerDiverged
 
 EXIT_BAD_INPUT = 2
+EXIT_BROKEN_PIPE = 128 + 13  # as a shell reports a process that SIGPIPE ended
 COMMANDS = (listing, train, play, replay, evaluate, export, sim2sim, terrain, ablate, bench)
 
 
@@ -39,6 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+    except BrokenPipeError:
+        # The reader of stdout went away: stop without a word, and point stdout at /dev/null so
+        # that the interpreter's own flush at exit does not complain either.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except (UserInputError, DeviceError) as e:
         if args.debug:
             raise

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import math
+import tempfile
 from pathlib import Path
 
 from locomotion.errors import UserInputError
@@ -53,8 +55,8 @@ def positive(text: str) -> int:
 
 def positive_float(text: str) -> float:
     value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
 
 
@@ -71,23 +73,34 @@ def check_output_file(path: Path, suffix: str) -> None:
         raise UserInputError(f"{path} is a directory; give a file name ending in {suffix}")
     if path.suffix != suffix:
         raise UserInputError(f"{path}: the file name must end in {suffix}")
-    _check_parent_dirs(path)
+    _check_writable(path, _existing_parent(path))
 
 
 def check_output_dir(path: Path) -> None:
-    """Fail before any work when `path` exists and is not a directory, or cannot be made one."""
+    """Fail before any work when `path` exists and is not a directory, or cannot be made or written."""
     if path.exists() and not path.is_dir():
         raise UserInputError(f"{path} is a file, not a directory")
-    _check_parent_dirs(path)
+    _check_writable(path, path if path.is_dir() else _existing_parent(path))
 
 
-def _check_parent_dirs(path: Path) -> None:
-    # the nearest existing ancestor must be a directory: missing ones are made when writing
+def _existing_parent(path: Path) -> Path:
+    """The nearest existing ancestor, which must be a directory: missing ones are made when writing."""
     ancestor = path.parent
     while not ancestor.exists() and ancestor != ancestor.parent:
         ancestor = ancestor.parent
     if not ancestor.is_dir():
         raise UserInputError(f"{path}: {ancestor} is a file, not a directory")
+    return ancestor
+
+
+def _check_writable(path: Path, folder: Path) -> None:
+    """Create (and at once remove) a file in `folder`: the one test that a read-only file system,
+    permissions and quotas all answer truly."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as e:
+        raise UserInputError(f"{path} cannot be written: {folder}: {e.strerror}") from None
 
 
 def device_and_envs(

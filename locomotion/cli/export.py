@@ -23,7 +23,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    if args.out is not None:
-        check_output_dir(args.out)
+    check_output_dir(args.out if args.out is not None else args.checkpoint.parent)
     for path in export(args.checkpoint, args.out):
         print(f"wrote {path}")

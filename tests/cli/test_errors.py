@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
 import zipfile
 
 import pytest
 import torch
 
-from locomotion.cli import build_parser
+from locomotion.cli import EXIT_BROKEN_PIPE, build_parser, main
 from locomotion.errors import UserInputError
 from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.logger import LearnerDiverged, ProgressLogger
@@ -189,7 +195,7 @@ def test_training_into_an_existing_run_is_refused(trained_run):
 def test_a_diverged_learner_stops_with_a_clear_message():
     logger = ProgressLogger.__new__(ProgressLogger)  # the check runs before any logging state is used
     with pytest.raises(LearnerDiverged, match=r"diverged at iteration 7: non-finite losses \{'value': nan\}"):
-        logger.log(7, 0, 10, 0.1, 0.1, {"value": math.nan, "surrogate": 0.1})
+        logger.log(7, 0, 10, 0.1, 0.1, {"value": math.nan, "surrogate": 0.1}, 1e-3, torch.ones(12), {})
 
 
 def help_text(command: str, capsys) -> str:
@@ -241,3 +247,129 @@ def test_list_shows_tasks_and_robots():
     assert (
         "go1-flat" in result.stdout and "g1-flat" in result.stdout and "12 actuated joints" in result.stdout
     )
+
+
+def assert_main_error(capsys, argv: list[str], message: str, code: int = 2) -> None:
+    """`locomotion ARGV` run in this process: exit `code` and one line of error holding `message`."""
+    assert main(argv) == code
+    errors = [
+        line for line in capsys.readouterr().err.splitlines() if line.startswith(f"locomotion {argv[0]}:")
+    ]
+    assert len(errors) == 1 and message in errors[0], errors
+
+
+BAD_VALUES = [
+    ("episode_length_s=-5", "episode_length_s must be > 0, got -5.0"),
+    ("algo.ppo.save_interval=0", "algo.ppo.save_interval must be >= 1, got 0"),
+    ("sim.dt=0", "sim.dt must be > 0, got 0.0"),
+    ("algo.ppo.num_mini_batches=0", "algo.ppo.num_mini_batches must be >= 1, got 0"),
+    ("algo.ppo.num_steps_per_env=0", "algo.ppo.num_steps_per_env must be >= 1, got 0"),
+    ("algo.ppo.learning_rate=-1", "algo.ppo.learning_rate must be > 0, got -1.0"),
+    ("sim.action_delay=[5,0]", "sim.action_delay must be [lo, hi] with 0 <= lo <= hi, got [5, 0]"),
+    ("episode_length_s=nan", "episode_length_s: expected a finite number, got nan (float)"),
+    ("algo.ppo.activation=sigmoidal", "algo.ppo.activation: 'sigmoidal' is not one of ['elu', 'selu'"),
+    ("observations.policy.history=0", "observations.policy.history must be >= 1, got 0"),
+    ("commands.lin_vel_x=[1,-1]", "commands.lin_vel_x must be [lo, hi] with lo <= hi, got [1.0, -1.0]"),
+    (
+        "randomization.friction=[-1,0]",
+        "randomization.friction must be [lo, hi] with 0 <= lo <= hi, got [-1.0, 0.0]",
+    ),
+    ("rewards.track_lin_vel_xy.std=0", "rewards.track_lin_vel_xy.std must be > 0, got 0.0"),
+    (
+        "algo.ppo.num_mini_batches=1000",
+        "algo.ppo.num_mini_batches must be <= num_envs × num_steps_per_env = 96",
+    ),
+]
+
+
+@pytest.mark.parametrize(("setting", "message"), BAD_VALUES, ids=[s for s, _ in BAD_VALUES])
+def test_a_value_out_of_range_is_one_line_before_any_run_dir(tmp_path, capsys, setting, message):
+    run_dir = tmp_path / "runs" / "go1"
+    argv = ["train", "go1-flat", "--device", "cpu", "--num-envs", "4", "--run-dir", str(run_dir)]
+    assert_main_error(capsys, [*argv, "--set", setting], message)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_minutes_must_be_finite(capsys):
+    for minutes, code in (("inf", 2), ("nan", 2), ("0", 2)):
+        with pytest.raises(SystemExit) as exit_:
+            main(["train", "go1-flat", "--minutes", minutes])
+        assert exit_.value.code == code
+        message = f"locomotion train: error: argument --minutes: must be a finite number > 0, got {minutes}"
+        assert capsys.readouterr().err.splitlines() == [f"{message} (see locomotion train --help)"]
+
+
+def test_a_closed_stdout_pipe_exits_quietly():
+    listing = subprocess.Popen(
+        [sys.executable, "-m", "locomotion", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    listing.stdout.close()  # as `| head` does once it has its lines; here before the first
+    _, stderr = listing.communicate(timeout=120)
+    assert listing.returncode == EXIT_BROKEN_PIPE == 141
+    assert stderr.decode() == ""
+
+
+# Run in one process inside a folder that cannot be written: each call's exit code and stderr.
+_READ_ONLY_CALLS = textwrap.dedent(
+    """
+    import contextlib, io, json, sys
+    from locomotion.cli import main
+    results = []
+    for argv in json.loads(sys.argv[1]):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            code = main(argv)
+        results.append([code, err.getvalue()])
+    print(json.dumps(results))
+    """
+)
+
+
+def _in_read_only_folder(folder, calls: list[list[str]]) -> list[tuple[int, str]]:
+    """Run `locomotion` `calls` with `folder` read-only: a read-only bind mount of it in a mount
+    namespace of our own (which root needs, whom permissions do not stop), or else its permissions."""
+    command = [sys.executable, "-c", _READ_ONLY_CALLS, json.dumps(calls)]
+    if os.geteuid() == 0:
+        if shutil.which("unshare") is None:
+            pytest.skip("running as root without unshare: no way to make a folder read-only")
+        mount = f'mount --bind {folder} {folder} && mount -o remount,bind,ro {folder} && exec "$@"'
+        command = ["unshare", "--map-root-user", "--mount", "sh", "-c", mount, "sh", *command]
+    else:
+        folder.chmod(0o555)
+    try:
+        result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    finally:
+        folder.chmod(0o755)
+    if result.returncode != 0 and "unshare" in result.stderr:
+        pytest.skip(f"cannot make a read-only mount here: {result.stderr.strip()}")
+    assert result.returncode == 0, result.stderr
+    return [(code, err) for code, err in json.loads(result.stdout.splitlines()[-1])]
+
+
+def test_outputs_on_a_read_only_folder_fail_before_any_work(trained_run, tmp_path):
+    folder = tmp_path / "shared"
+    shutil.copytree(trained_run, folder / "run")
+    reason = "Read-only file system" if os.geteuid() == 0 else "Permission denied"
+    calls = {
+        "train": ["train", "go1-flat", "--device", "cpu", "--run-dir", str(folder / "new")],
+        "resume": ["train", "--resume", str(folder / "run"), "--device", "cpu"],
+        "export": ["export", str(folder / "run" / "model_1.pt")],
+        "export --out": ["export", str(trained_run / "model_1.pt"), "--out", str(folder / "export")],
+        "play --record": ["play", "go1-flat", "--record", str(folder / "gait.npz"), "--device", "cpu"],
+    }
+    where = {
+        "train": (folder / "new", folder),
+        "resume": (folder / "run", folder / "run"),
+        "export": (folder / "run", folder / "run"),
+        "export --out": (folder / "export", folder),
+        "play --record": (folder / "gait.npz", folder),
+    }
+    before = sorted(p.relative_to(folder) for p in folder.rglob("*"))
+    for name, (code, err) in zip(calls, _in_read_only_folder(folder, list(calls.values())), strict=True):
+        path, parent = where[name]
+        command = calls[name][0]
+        assert code == 2, (name, err)
+        assert err.splitlines() == [
+            f"locomotion {command}: error: {path} cannot be written: {parent}: {reason}"
+        ], name
+    assert sorted(p.relative_to(folder) for p in folder.rglob("*")) == before
