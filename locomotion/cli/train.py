@@ -30,6 +30,7 @@ from locomotion.env.managers import check_terms
 from locomotion.errors import UserInputError
 from locomotion.train.distributed import rank_device, ranks
 from locomotion.train.interrupt import Interrupted
+from locomotion.train.run_dir import has_checkpoint
 from locomotion.train.runner import TrainRequest, train
 
 DEFAULT_ITERATIONS = 1000
@@ -133,6 +134,10 @@ def run(args: argparse.Namespace) -> None:
                 file=sys.stderr,
             )
         raise SystemExit(128 + stop.signum) from None
+    except KeyboardInterrupt:  # a second Ctrl-C: no checkpoint of this iteration, maybe of earlier ones
+        if where.is_main and has_checkpoint(request.run_dir):
+            print(f"\nContinue from its last checkpoint with:  locomotion train --resume {request.run_dir}")
+        raise
     if last is not None:
         print(f"Last checkpoint: {last}")
         print(f"Watch it:  locomotion play {request.task.name} --checkpoint {last}")

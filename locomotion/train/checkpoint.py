@@ -101,5 +101,5 @@ def newest_readable_checkpoint(
         try:
             return path, load_checkpoint(path, map_location), skipped
         except UserInputError as e:
-            skipped.append(f"skipped {path.name}: {e}")
+            skipped.append(f"Skipped {path.name}: {e}")
     raise UserInputError(f"No readable checkpoint in {run_dir}: {'; '.join(skipped)}")

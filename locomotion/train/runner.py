@@ -284,14 +284,14 @@ def _resume(runner: Runner | OffPolicyRunner, env: LocomotionEnv, run_dir: Path,
             print(f"{run_dir} holds no checkpoint yet: starting over at iteration 0")
     else:
         path, checkpoint, skipped = found
+        for line in skipped if where.is_main else []:
+            print(line)
         runner.restore(checkpoint, path)
         if "curricula" in checkpoint:
             env.load_curriculum_state(checkpoint["curricula"])
         elif where.is_main:  # written before checkpoints held them
             print(f"{path.name} holds no curriculum state: the curricula start over")
         if where.is_main:
-            for line in skipped:
-                print(line[0].upper() + line[1:])
             print(f"Resuming {run_dir} from {path.name}: iteration {runner.current_learning_iteration}")
     start = runner.current_learning_iteration
     if where.is_main:

@@ -3,11 +3,13 @@ that continues the run is printed, and a second Ctrl-C stops at once."""
 
 from __future__ import annotations
 
+import os
 import signal
 
 import pytest
 
 from locomotion.train.checkpoint import load_checkpoint
+from locomotion.train.interrupt import Interrupt
 from tests.conftest import FAST_PPO, logged_iterations, start_cli, wait_until
 
 FAST_TD3 = tuple(
@@ -72,3 +74,23 @@ def test_a_second_ctrl_c_stops_at_once_and_a_run_without_a_checkpoint_leaves_not
     assert "locomotion train: interrupted" in _stderr(tmp_path).splitlines()
     assert "saved" not in _stderr(tmp_path) and "Traceback" not in _stderr(tmp_path)
     assert not run_dir.exists()  # it failed before its first checkpoint: no folder to trip over
+
+
+def test_the_handler_only_records_the_first_signal_and_raises_on_the_second():
+    with Interrupt() as interrupt:
+        assert not interrupt.requested
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert interrupt.requested and interrupt.signum == signal.SIGTERM
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the previous handlers are back
+
+
+def test_a_signal_the_process_ignores_stays_ignored():
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as in a background job
+    try:
+        with Interrupt() as interrupt:
+            os.kill(os.getpid(), signal.SIGINT)
+            assert not interrupt.requested
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -90,7 +90,10 @@ def test_resume_falls_back_past_an_unreadable_checkpoint(trained_run, tmp_path, 
     newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])  # as a full disk leaves it
     assert main(["train", "--resume", str(run_dir), "--iterations", "1", "--device", "cpu"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert f"Skipped model_1.pt: {newest} is not a readable checkpoint (corrupt, empty, or holding " in out[1]
+    skipped = f"Skipped model_1.pt: {newest} is not a readable checkpoint (corrupt, empty, or holding "
+    assert [line for line in out if line.startswith("Skipped")] == [
+        f"{skipped}objects other than tensors and plain data, which are never unpickled)"
+    ]
     assert f"Resuming {run_dir} from model_0.pt: iteration 1" in out
     assert load_checkpoint(newest)["iter"] == 1  # iteration 1 again, written whole this time
     assert logged_iterations(run_dir) == [0, 1]
