@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -86,7 +87,8 @@ def read_metrics(run_dir: Path) -> dict[str, list[tuple[int, float, float]]]:
 
 def truncate_metrics(run_dir: Path, last_iteration: int) -> None:
     """Drop rows after `last_iteration` (logged after the checkpoint a resume starts from) and any
-    partial last line left by a kill."""
+    partial last line left by a kill. The file is replaced whole: a kill now leaves the old rows or
+    the new ones, never a truncated file."""
     path = run_dir / METRICS_CSV
     if not path.exists():
         return
@@ -97,7 +99,9 @@ def truncate_metrics(run_dir: Path, last_iteration: int) -> None:
             break
         if int(line.split(",", 1)[0]) <= last_iteration:
             kept.append(line)
-    path.write_text("".join(kept))
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("".join(kept))
+    os.replace(tmp, path)
 
 
 def device_clock(device: str) -> float:
