@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from locomotion.errors import UserInputError
+from locomotion.files import write_text_atomic
 from locomotion.paths import data_dir, resolve
 from locomotion.ranges import (
     AT_LEAST_ONE,
@@ -339,7 +340,7 @@ def for_play(config: TaskConfig) -> TaskConfig:
 
 def save_config(config: TaskConfig, path: Path) -> None:
     """Write the resolved config as JSON (loadable with `config_from_dict`)."""
-    path.write_text(json.dumps(to_dict(config), indent=2) + "\n")
+    write_text_atomic(path, json.dumps(to_dict(config), indent=2) + "\n")
 
 
 def read_config(path: Path) -> TaskConfig:

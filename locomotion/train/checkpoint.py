@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -12,36 +10,20 @@ from typing import Any
 import torch
 
 from locomotion.errors import UserInputError
+from locomotion.files import write_atomic
 
 _NAME = re.compile(r"model_(\d+)\.pt")
 
 
 def save_atomic(obj: dict[str, Any], path: Path) -> None:
     """torch.save to a temporary file in the same folder, then rename: a kill leaves old or new."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda f: torch.save(obj, f))
 
 
 def remove_partial_saves(run_dir: Path) -> None:
-    """Delete the temporary files of saves that a kill cut short (never a checkpoint)."""
-    for tmp in run_dir.glob(".model_*.pt.*.tmp"):
+    """Delete the temporary files of writes that a kill cut short (never a checkpoint)."""
+    for tmp in run_dir.glob(".*.tmp"):
         tmp.unlink(missing_ok=True)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, Any]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -14,6 +13,7 @@ from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.logger import Logger
 from torch.utils.tensorboard import SummaryWriter
 
+from locomotion.files import write_text_atomic
 from locomotion.train.distributed import any_rank
 from locomotion.train.interrupt import Interrupt, Interrupted
 
@@ -99,9 +99,7 @@ def truncate_metrics(run_dir: Path, last_iteration: int) -> None:
             break
         if int(line.split(",", 1)[0]) <= last_iteration:
             kept.append(line)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("".join(kept))
-    os.replace(tmp, path)
+    write_text_atomic(path, "".join(kept))
 
 
 def device_clock(device: str) -> float:

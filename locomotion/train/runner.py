@@ -25,6 +25,7 @@ from locomotion.algos.offpolicy import OffPolicyRunner
 from locomotion.config import TaskConfig, save_config
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
+from locomotion.files import write_text_atomic
 from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import (
     latest_checkpoint,
@@ -265,9 +266,10 @@ def train(request: TrainRequest) -> Path | None:
     with contextlib.ExitStack() as made:
         if where.is_main and not request.resume:
             made.enter_context(new_run_dir(run_dir))
-            save_config(request.task, run_dir / "config.json")
         if where.is_main:
             _write_run_info(request, env, where)
+        if where.is_main and not request.resume:  # last: a folder with config.json is a run to resume
+            save_config(request.task, run_dir / "config.json")
         _learn(runner, request, interrupt, where)
     if not where.is_main:
         return None
@@ -310,7 +312,7 @@ def _write_run_info(request: TrainRequest, env: LocomotionEnv, where: Ranks) -> 
         "device": env.device,
         "graph": request.graph and env.device.startswith("cuda"),
     }
-    (request.run_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
+    write_text_atomic(request.run_dir / "run.json", json.dumps(run_info, indent=2) + "\n")
 
 
 def _learn(
