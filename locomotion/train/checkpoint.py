@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -12,30 +10,20 @@ from typing import Any
 import torch
 
 from locomotion.errors import UserInputError
+from locomotion.files import write_atomic
 
 _NAME = re.compile(r"model_(\d+)\.pt")
 
 
 def save_atomic(obj: dict[str, Any], path: Path) -> None:
     """torch.save to a temporary file in the same folder, then rename: a kill leaves old or new."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda f: torch.save(obj, f))
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def remove_partial_saves(run_dir: Path) -> None:
+    """Delete the temporary files of writes that a kill cut short (never a checkpoint)."""
+    for tmp in run_dir.glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
 
 
 def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, Any]:
@@ -68,11 +56,32 @@ def _is_exported(path: Path) -> bool:
         return any(name.endswith("/archive_format") or "/code/" in name for name in archive.namelist())
 
 
+def checkpoints(run_dir: Path) -> list[Path]:
+    """The checkpoints `model_<i>.pt` in `run_dir`, newest (highest iteration) first."""
+    found = [(int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := _NAME.fullmatch(p.name))]
+    return [p for _, p in sorted(found, reverse=True)]
+
+
 def latest_checkpoint(run_dir: Path) -> Path:
     """The checkpoint with the highest iteration in `run_dir`."""
-    found = sorted(
-        ((int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := _NAME.fullmatch(p.name))),
-    )
+    found = checkpoints(run_dir)
     if not found:
         raise UserInputError(f"No checkpoint (model_<iteration>.pt) in {run_dir}")
-    return found[-1][1]
+    return found[0]
+
+
+def newest_readable_checkpoint(
+    run_dir: Path, map_location: str = "cpu"
+) -> tuple[Path, dict[str, Any], list[str]] | None:
+    """The newest checkpoint of `run_dir` that loads, with why each newer one was skipped (a kill or
+    a full disk can leave a truncated file); None when `run_dir` holds no checkpoint at all."""
+    found = checkpoints(run_dir)
+    if not found:
+        return None
+    skipped: list[str] = []
+    for path in found:
+        try:
+            return path, load_checkpoint(path, map_location), skipped
+        except UserInputError as e:
+            skipped.append(f"Skipped {path.name}: {e}")
+    raise UserInputError(f"No readable checkpoint in {run_dir}: {'; '.join(skipped)}")
