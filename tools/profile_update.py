@@ -1,0 +1,87 @@
+"""Where PPO's time goes: collection and update seconds per iteration, and a torch.profiler table of
+one update, for a task at a given env count (CUDA).
+
+    python tools/profile_update.py go1-flat [--num-envs 4096] [--iterations 5] [--rows 40]
+    PYTHONPATH=BASELINE python tools/profile_update.py go1-flat    # the same for another checkout
+
+It drives rsl_rl's algorithm directly (act, env step, process_env_step, compute_returns, update), as
+both this commit and earlier ones can, so that two checkouts compare on one machine. Prints the
+medians, then the profiler's ops sorted by host time and by device time, and the count of CUDA
+kernels one update launches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import statistics
+import time
+
+import torch
+from rsl_rl.runners import OnPolicyRunner
+from torch.profiler import ProfilerActivity, profile
+
+from locomotion.config import load_task
+from locomotion.env.env import LocomotionEnv
+from locomotion.train.ppo import rsl_rl_cfg
+from locomotion.train.vecenv import RslRlVecEnv
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("task")
+    parser.add_argument("--num-envs", type=int, default=4096)
+    parser.add_argument("--iterations", type=int, default=5, help="timed iterations, after 3 of warm-up")
+    parser.add_argument("--rows", type=int, default=40, help="rows of each profiler table")
+    args = parser.parse_args()
+    if not torch.cuda.is_available():
+        parser.error("this profiles the GPU: no CUDA device is available")
+    torch.set_float32_matmul_precision("high")  # as train sets it on CUDA
+    task = load_task(args.task)
+    vecenv = RslRlVecEnv(LocomotionEnv(task, args.num_envs, device="cuda:0", seed=0))
+    cfg = rsl_rl_cfg(task) | {"logger": "tensorboard"}
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks
+        alg = OnPolicyRunner(vecenv, cfg, log_dir=None, device="cuda:0").alg
+    obs = vecenv.get_observations().clone()
+
+    def collect() -> None:
+        nonlocal obs
+        with torch.inference_mode():
+            for _ in range(cfg["num_steps_per_env"]):
+                actions = alg.act(obs)
+                next_obs, rewards, dones, extras = vecenv.step(actions)
+                alg.process_env_step(next_obs, rewards, dones, extras)
+                obs = next_obs
+            alg.compute_returns(obs)
+
+    def timed(fn) -> float:
+        torch.cuda.synchronize()
+        start = time.perf_counter()
+        fn()
+        torch.cuda.synchronize()
+        return time.perf_counter() - start
+
+    for _ in range(3):
+        collect()
+        alg.update()
+    times = [(timed(collect), timed(alg.update)) for _ in range(args.iterations)]
+    collect()
+    with profile(activities=[ProfilerActivity.CPU, ProfilerActivity.CUDA]) as prof:
+        alg.update()
+        torch.cuda.synchronize()
+    averages = prof.key_averages()
+    kernels = sum(a.count for a in averages if a.device_type == torch.autograd.DeviceType.CUDA)
+    print(averages.table(sort_by="self_cpu_time_total", row_limit=args.rows))
+    print(averages.table(sort_by="self_device_time_total", row_limit=args.rows))
+    collection, update = (statistics.median(t) for t in zip(*times, strict=True))
+    print(
+        f"{args.task} at {args.num_envs} envs: collection {collection:.3f} s, update {update:.3f} s per "
+        f"iteration (medians of {args.iterations}); one update launches {kernels} CUDA kernels"
+    )
+
+
+if __name__ == "__main__":
+    main()
