@@ -1,9 +1,13 @@
-"""Typed errors. Anything a user can get wrong raises `UserInputError`; the CLI prints it on one line."""
+"""Typed errors, and notes. Anything a user can get wrong raises `UserInputError`; the CLI prints it on
+one line. A `note` tells the user, once per process, what the project changed on their behalf."""
 
 from __future__ import annotations
 
 import difflib
+import sys
 from collections.abc import Iterable
+
+_NOTED: set[str] = set()
 
 
 class UserInputError(ValueError):
@@ -14,9 +18,23 @@ class DeviceError(RuntimeError):
     """A requested compute device is missing."""
 
 
-def unknown_name(kind: str, name: str, valid: Iterable[str]) -> UserInputError:
-    """`Unknown joint 'FR_hip'. Did you mean 'FR_hip_joint'? Valid joints are: [...]`."""
+def unknown_name(kind: str, name: str, valid: Iterable[str], plural: str | None = None) -> UserInputError:
+    """`Unknown joint 'FR_hip'. Did you mean 'FR_hip_joint'? Valid joints are: [...]`; `plural` for
+    the words that do not just add an s (`bodies`)."""
     valid = sorted(valid)
-    close = difflib.get_close_matches(name, valid, n=1)
-    hint = f" Did you mean {close[0]!r}?" if close else ""
-    return UserInputError(f"Unknown {kind} {name!r}.{hint} Valid {kind}s are: {valid}")
+    return UserInputError(
+        f"Unknown {kind} {name!r}.{did_you_mean(name, valid)} Valid {plural or kind + 's'} are: {valid}"
+    )
+
+
+def did_you_mean(name: str, valid: Iterable[str]) -> str:
+    """` Did you mean 'x'?` for the closest of `valid`, or nothing."""
+    close = difflib.get_close_matches(name, list(valid), n=1)
+    return f" Did you mean {close[0]!r}?" if close else ""
+
+
+def note(text: str) -> None:
+    """Print `note: <text>` on stderr, the first time this process is told it."""
+    if text not in _NOTED:
+        _NOTED.add(text)
+        print(f"note: {text}", file=sys.stderr)

@@ -1,9 +1,12 @@
 """Robot descriptors: the TOML file beside each MJCF that says how to drive the robot.
 
 A descriptor names the actuated joints (in action order), the default standing pose, PD gains and
-limits per joint group, the feet, the base, the bodies whose ground contact means a fall, and
-optionally bodies whose ground contact is only penalized.
+limits per joint group, the feet, the base, the parts whose ground contact means a fall, and
+optionally parts whose ground contact is only penalized. Feet and those parts are bodies, geoms or
+sites of the MJCF (a name is looked up in that order). It also says what becomes of the file's own
+physics settings (`<option>`, self-collision, the feet's condim, mesh geoms; `locomotion.sim.mjcf`).
 Patterns are regular expressions matched against whole joint names, as in mjlab and Isaac Lab.
+Every error about a descriptor names its file.
 """
 
 from __future__ import annotations
@@ -11,16 +14,16 @@ from __future__ import annotations
 import dataclasses
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, TypeVar
+from typing import Annotated, Literal, TypeVar
 
 import numpy as np
 
 from locomotion.errors import UserInputError, unknown_name
 from locomotion.paths import data_dir, resolve
 from locomotion.ranges import FINITE, NON_NEGATIVE, POSITIVE
-from locomotion.typed import build, read_toml
+from locomotion.typed import LOADED, build, read_toml
 
 V = TypeVar("V")
 
@@ -32,8 +35,10 @@ class ActuatorGroup:
     joints: str
     kp: Annotated[float, NON_NEGATIVE]  # N·m/rad
     kd: Annotated[float, NON_NEGATIVE]  # N·m·s/rad
-    effort_limit: Annotated[float, POSITIVE]  # N·m
-    velocity_limit: Annotated[float, POSITIVE]  # rad/s
+    effort_limit: Annotated[float, POSITIVE]  # N·m: |τ| is clipped here
+    # rad/s, optional: the motor's, for the record. Not simulated: MuJoCo's position actuators
+    # clip the torque only, and sim-to-sim (deploy.py) runs the same actuators.
+    velocity_limit: Annotated[float | None, POSITIVE] = None
 
 
 @dataclass(frozen=True)
@@ -42,12 +47,19 @@ class RobotDescriptor:
     mjcf: Path  # resolved against the descriptor's folder when loaded
     base_body: str
     joints: tuple[str, ...]
-    feet: tuple[str, ...]
-    fall_bodies: tuple[str, ...]
+    feet: tuple[str, ...]  # bodies, geoms or sites: where foot contact, position and velocity are read
+    fall_bodies: tuple[str, ...]  # bodies, geoms or sites: their ground contact ends an episode
     action_scale: Annotated[float, POSITIVE]
     default_pose: Annotated[dict[str, float], FINITE]
     actuators: dict[str, ActuatorGroup]
-    undesired_contact_bodies: tuple[str, ...] = ()  # ground contact here is penalized, not fatal
+    undesired_contact_bodies: tuple[str, ...] = ()  # likewise; ground contact here is penalized, not fatal
+    # What becomes of the MJCF's own physics settings (`locomotion.sim.mjcf`):
+    option: Literal["replace", "keep"] = "replace"  # the file's <option>: the project's instead, or kept
+    self_collision: bool = False  # False: every robot geom collides with the ground only
+    collision_pairs: tuple[tuple[str, str], ...] = ()  # bodies or geoms that collide all the same
+    foot_condim: Literal[3, 4, 6] = 3  # of the foot geoms: sliding (3), + torsional (4), + rolling (6)
+    visual_meshes: Literal["keep", "drop"] = "keep"  # "drop": no mesh geoms or mesh assets (or files)
+    source: Path = field(default=Path("robot.toml"), metadata={LOADED: True})  # the descriptor file
 
 
 @dataclass(frozen=True)
@@ -59,7 +71,6 @@ class JointTable:
     kp: np.ndarray  # [nj]
     kd: np.ndarray  # [nj]
     effort_limit: np.ndarray  # [nj]
-    velocity_limit: np.ndarray  # [nj]
 
 
 def bundled_robots() -> dict[str, Path]:
@@ -70,23 +81,31 @@ def bundled_robots() -> dict[str, Path]:
 def load_robot(name_or_path: str | Path) -> RobotDescriptor:
     """Load a bundled robot by name (`go1`) or any descriptor by path (`my/robot.toml`)."""
     path = resolve("robot", name_or_path, bundled_robots())
-    descriptor = build(RobotDescriptor, read_toml(path), where="")
-    descriptor = dataclasses.replace(descriptor, mjcf=(path.parent / descriptor.mjcf).resolve())
+    raw = read_toml(path)  # names the file in its own errors
+    try:
+        descriptor = build(RobotDescriptor, raw, where="")
+    except UserInputError as e:
+        raise UserInputError(f"{path}: {e}") from None
+    mjcf = (path.parent / descriptor.mjcf).resolve()
+    descriptor = dataclasses.replace(descriptor, mjcf=mjcf, source=path)
     if not descriptor.mjcf.is_file():
-        raise UserInputError(f"MJCF file not found: {descriptor.mjcf} (named by mjcf in {path})")
+        raise UserInputError(f"{path}: MJCF file not found: {descriptor.mjcf} (named by its mjcf)")
     return descriptor
 
 
 def joint_table(robot: RobotDescriptor) -> JointTable:
     """Resolve the pose and gain patterns to one value per actuated joint."""
-    groups = match_patterns({g.joints: g for g in robot.actuators.values()}, robot.joints, "actuators")
+    try:
+        groups = match_patterns({g.joints: g for g in robot.actuators.values()}, robot.joints, "actuators")
+        default_pos = match_patterns(robot.default_pose, robot.joints, "default_pose")
+    except UserInputError as e:
+        raise UserInputError(f"{robot.source}: {e}") from None
     return JointTable(
         names=robot.joints,
-        default_pos=np.array(match_patterns(robot.default_pose, robot.joints, "default_pose")),
+        default_pos=np.array(default_pos),
         kp=np.array([g.kp for g in groups]),
         kd=np.array([g.kd for g in groups]),
         effort_limit=np.array([g.effort_limit for g in groups]),
-        velocity_limit=np.array([g.velocity_limit for g in groups]),
     )
 
 
@@ -106,8 +125,8 @@ def match_patterns(patterns: Mapping[str, V], names: Sequence[str], what: str) -
     return values
 
 
-def check_names(kind: str, names: Sequence[str], valid: Sequence[str]) -> None:
+def check_names(kind: str, names: Sequence[str], valid: Sequence[str], plural: str | None = None) -> None:
     """Raise, listing the valid names, if any of `names` is not among `valid`."""
     for name in names:
         if name not in valid:
-            raise unknown_name(kind, name, valid)
+            raise unknown_name(kind, name, valid, plural)

@@ -25,6 +25,9 @@ T = TypeVar("T")
 # Field metadata marking a `dict[str, Any]` field that collects the table's other keys, e.g. a
 # term's parameters beside its weight. The term registry checks those against the term's signature.
 REST = "rest_of_table"
+# Field metadata marking a field that the loader sets (e.g. the file a descriptor was read from): it is
+# no key of the file, and `to_dict` leaves it out.
+LOADED = "set_by_the_loader"
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -48,6 +51,8 @@ def to_dict(config: Any) -> Any:
     if dataclasses.is_dataclass(config) and not isinstance(config, type):
         out: dict[str, Any] = {}
         for f in dataclasses.fields(config):
+            if f.metadata.get(LOADED):
+                continue
             value = to_dict(getattr(config, f.name))
             if f.metadata.get(REST):
                 out.update(value)
@@ -121,7 +126,7 @@ def convert(tp: Any, value: Any, where: str) -> Any:
 def _build_dataclass(cls: Any, value: Any, where: str) -> Any:
     _expect(isinstance(value, Mapping), "a table", value, where)
     hints = typing.get_type_hints(cls, include_extras=True)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init and not f.metadata.get(LOADED)}
     rest = next((f.name for f in fields.values() if f.metadata.get(REST)), None)
     kwargs: dict[str, Any] = {}
     for key in value:

@@ -26,6 +26,17 @@ from locomotion.sim.scene import Scene, build_scene
 from locomotion.train.checkpoint import load_checkpoint
 
 
+# A robot of a user's own, in MuJoCo Menagerie's conventions, with a task file of its own (tests/robots/).
+QUAD_DIR = Path(__file__).resolve().parent / "robots" / "quad"
+QUAD_ROBOT = QUAD_DIR / "quad.toml"
+QUAD_TASK = QUAD_DIR / "quad-flat.toml"
+
+
+@pytest.fixture(scope="session")
+def quad_scene() -> Scene:
+    return build_scene(load_robot(QUAD_ROBOT))
+
+
 @pytest.fixture(scope="session")
 def go1_scene() -> Scene:
     return build_scene(load_robot("go1"))

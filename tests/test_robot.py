@@ -10,12 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from locomotion.cli import main
 from locomotion.errors import UserInputError
 from locomotion.robot import bundled_robots, joint_table, load_robot, match_patterns
 from locomotion.sim.scene import build_scene
+from tests.conftest import QUAD_DIR
 
 # A robot of the user's own, written the way MuJoCo Menagerie writes models: its own motors, a
-# keyframe sized for them, and self-collision left on.
+# keyframe sized for them, and self-collision left on (which the scene turns off).
 USER_MJCF = """
 <mujoco model="biped">
   <worldbody>
@@ -115,8 +117,16 @@ def test_missing_joint_lists_the_valid_joints(tmp_path):
 
 def test_missing_body_lists_the_valid_bodies(tmp_path):
     path = write_user_robot(tmp_path, USER_DESCRIPTOR.replace('base_body = "torso"', 'base_body = "pelvis"'))
-    with pytest.raises(UserInputError, match=r"Unknown body 'pelvis'.*'left_foot'"):
+    with pytest.raises(UserInputError) as error:
         build_scene(load_robot(path))
+    bodies = ["left_foot", "left_leg", "right_foot", "right_leg", "torso"]  # and not the world
+    assert str(error.value) == f"{path}: base_body: Unknown body 'pelvis'. Valid bodies are: {bodies}"
+
+
+def test_velocity_limit_is_optional(tmp_path):
+    path = write_user_robot(tmp_path, USER_DESCRIPTOR.replace("velocity_limit = 10.0\n", ""))
+    assert load_robot(path).actuators["hips"].velocity_limit is None
+    assert load_robot(write_user_robot(tmp_path, name="b")).actuators["hips"].velocity_limit == 10.0
 
 
 def test_wrong_type_names_the_key(tmp_path):
@@ -125,10 +135,67 @@ def test_wrong_type_names_the_key(tmp_path):
         load_robot(path)
 
 
+def _quad(tmp_path: Path, descriptor=lambda text: text, mjcf=lambda text: text) -> Path:
+    """A copy of tests/robots/quad, its descriptor and MJCF edited."""
+    (tmp_path / "quad.xml").write_text(mjcf((QUAD_DIR / "quad.xml").read_text()))
+    path = tmp_path / "quad.toml"
+    path.write_text(descriptor((QUAD_DIR / "quad.toml").read_text()))
+    return path
+
+
+# Every error a descriptor or its MJCF can give is one line naming the file, exit code 2.
+ROBOT_ERRORS = [
+    (
+        "missing key",
+        lambda tmp: write_user_robot(tmp, USER_DESCRIPTOR.replace('feet = ["left_foot", "right_foot"]', "")),
+        "{robot}: Missing key 'feet'",
+    ),
+    (
+        "unknown foot",
+        lambda tmp: write_user_robot(tmp, USER_DESCRIPTOR.replace('"left_foot", "right_foot"', '"left_fot"')),
+        "{robot}: feet: unknown body, geom or site 'left_fot'. Did you mean 'left_foot'? Valid bodies are: "
+        "['left_foot', 'left_leg', 'right_foot', 'right_leg', 'torso']; geoms: []; sites: []",
+    ),
+    (
+        "missing mesh file",
+        lambda tmp: _quad(tmp, descriptor=lambda t: t.replace('visual_meshes = "drop"', "")),
+        "{robot}: the mesh file {dir}/assets/trunk.stl of quad.xml is missing: copy the robot's mesh files "
+        'there, or set visual_meshes = "drop" in quad.toml to simulate and draw it without its meshes',
+    ),
+    (
+        "MJCF that does not compile",
+        lambda tmp: _quad(tmp, mjcf=lambda t: t.replace('mass="5.204"', 'mass="-1"')),
+        "{robot}: cannot compile {dir}/quad.xml: mass and inertia of moving bodies must be larger than "
+        "mjMINVAL (Element name 'trunk', id 1, line 50)",
+    ),
+    (
+        "MJCF that does not load",
+        lambda tmp: _quad(tmp, mjcf=lambda t: t.replace("</worldbody>", "")),
+        "{robot}: cannot read its MJCF {dir}/quad.xml: XML parse error",
+    ),
+    (
+        "fall body holding a foot",
+        lambda tmp: _quad(
+            tmp, descriptor=lambda t: t.replace('fall_bodies = ["trunk",', 'fall_bodies = ["FR_calf",')
+        ),
+        "{robot}: fall_bodies: body 'FR_calf' holds foot geom 'FR', so every step would count as its contact",
+    ),
+]
+
+
+@pytest.mark.parametrize(("case", "make", "message"), ROBOT_ERRORS, ids=[c[0] for c in ROBOT_ERRORS])
+def test_a_bad_robot_is_one_line_naming_its_file(tmp_path, capsys, case, make, message):
+    robot = make(tmp_path)
+    assert main(["bench", "--robot", str(robot), "--device", "cpu", "--num-envs", "1"]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("locomotion bench:")]
+    assert len(errors) == 1, errors
+    assert errors[0].startswith(f"locomotion bench: error: {message.format(robot=robot, dir=tmp_path)}")
+
+
 CLI_ERRORS = [
     ("unknown robot", ["--robot", "spot"], "Unknown robot 'spot'"),
     ("bad key", ["--robot", "{bad_key}"], "Unknown key 'fall_body'. Did you mean 'fall_bodies'?"),
-    ("missing MJCF", ["--robot", "{missing_mjcf}"], "MJCF file not found"),
+    ("missing MJCF", ["--robot", "{missing_mjcf}"], "b.toml: MJCF file not found"),
     ("bad TOML", ["--robot", "{bad_toml}"], "Bad TOML in"),
 ]
 

@@ -211,16 +211,18 @@ class BatchedSim:
 
 
 def buffer_sizes(mjm: mujoco.MjModel, model: mjw.Model) -> tuple[int, int]:
-    """Contacts and constraint rows per world, from the geom pairs that can collide.
+    """Contacts and constraint rows per world, from the geom pairs that can collide (by contype and
+    conaffinity, or as an explicit <pair> with its own condim).
 
     A pyramidal contact of dimension c takes 2 (c - 1) rows (1 row when frictionless); limited joints
     and joints with friction loss take one row each.
     """
     pairs = model.nxn_geom_pair_filtered.numpy()
+    pair_ids = model.nxn_pairid_filtered.numpy()[:, 0]  # an explicit <pair>'s id, else negative
     nconmax, rows = 0, 0
-    for g1, g2 in pairs:
+    for (g1, g2), pair in zip(pairs, pair_ids, strict=True):
         n = _MAX_PAIR_CONTACTS.get(frozenset({mjm.geom_type[g1], mjm.geom_type[g2]}), 4)
-        condim = int(max(mjm.geom_condim[g1], mjm.geom_condim[g2]))
+        condim = int(mjm.pair_dim[pair] if pair >= 0 else max(mjm.geom_condim[g1], mjm.geom_condim[g2]))
         nconmax += n
         rows += n * (1 if condim == 1 else 2 * (condim - 1))
     rows += int(np.count_nonzero(mjm.jnt_limited)) + int(np.count_nonzero(mjm.dof_frictionloss))

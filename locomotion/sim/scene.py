@@ -1,5 +1,8 @@
 """Build a simulation scene from a robot descriptor: robot + ground + PD actuators + sensors.
 
+The robot's MJCF comes through `locomotion.sim.mjcf` (names checked, the descriptor's physics
+settings applied); feet and contact parts are bodies, geoms or sites (`locomotion.sim.parts`).
+
 The scene is compiled once on the host (C MuJoCo). `BatchedSim` copies it to the device for N worlds,
 and the viewer and the rollout files rebuild it from `Scene.xml`.
 """
@@ -11,8 +14,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from locomotion.errors import UserInputError
-from locomotion.robot import JointTable, RobotDescriptor, check_names, joint_table
+from locomotion.robot import JointTable, RobotDescriptor, joint_table
+from locomotion.sim.mjcf import compile_spec, robot_mjcf
+from locomotion.sim.parts import OBJECT_TYPE, Part
 from locomotion.terrain.grid import Terrain
 
 GROUND = "floor"  # name of the ground geom (plane or heightfield); contact sensors refer to it
@@ -46,8 +50,8 @@ class Scene:
     joint_dof_adr: np.ndarray  # [nj] into qvel
     home_qpos: np.ndarray  # [nq] default pose standing on the ground
     base_body: int
-    foot_bodies: np.ndarray  # [n_feet]
-    fall_bodies: np.ndarray  # [n_fall]
+    feet: tuple[Part, ...]  # the descriptor's feet, each a body, geom or site
+    falls: tuple[Part, ...]  # its fall_bodies
     foot_contact: SensorBlock  # per foot: found, force xyz
     foot_pos: SensorBlock  # per foot: world position
     foot_vel: SensorBlock  # per foot: world linear velocity
@@ -60,24 +64,21 @@ class Scene:
 def build_scene(robot: RobotDescriptor, dt: float = 0.005, terrain: Terrain | None = None) -> Scene:
     """Compile the robot on the ground (a plane, or `terrain`'s heightfield) with one position
     actuator per descriptor joint."""
-    spec = _load_spec(robot)
-    _check_robot_names(spec, robot)
+    mjcf = robot_mjcf(robot, dt)
+    spec = mjcf.spec
     table = joint_table(robot)
-    spec.option.timestep = dt
-    # implicitfast integrates the actuators' kd term implicitly: stiff PD gains stay stable at 5 ms.
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     ground = {"contype": 1, "conaffinity": 0, "friction": [1.0, 0.005, 0.0001], "rgba": [0.45, 0.5, 0.55, 1]}
     if terrain is None:
         spec.worldbody.add_geom(name=GROUND, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], **ground)
     else:
         _add_heightfield(spec, terrain, ground)
     _add_pd_actuators(spec, table)
-    _add_sensors(spec, robot)
+    _add_sensors(spec, mjcf.feet, mjcf.falls, mjcf.undesired)
 
-    model = spec.compile()
+    model = compile_spec(spec, robot)
     home = _home_qpos(model, robot, table)
     spec.add_key(name="home", qpos=home, ctrl=table.default_pos)
-    model = spec.compile()
+    model = compile_spec(spec, robot)
     for hfield in spec.hfields:  # megabytes of elevation stay out of the text; `compile_xml` puts them back
         hfield.nrow, hfield.ncol, hfield.userdata = 2, 2, [0.0] * 4
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)]
@@ -90,8 +91,8 @@ def build_scene(robot: RobotDescriptor, dt: float = 0.005, terrain: Terrain | No
         joint_dof_adr=model.jnt_dofadr[joint_ids].copy(),
         home_qpos=home,
         base_body=model.body(robot.base_body).id,
-        foot_bodies=np.array([model.body(b).id for b in robot.feet]),
-        fall_bodies=np.array([model.body(b).id for b in robot.fall_bodies]),
+        feet=mjcf.feet,
+        falls=mjcf.falls,
         foot_contact=_sensor_block(model, "foot_contact", robot.feet),
         foot_pos=_sensor_block(model, "foot_pos", robot.feet),
         foot_vel=_sensor_block(model, "foot_vel", robot.feet),
@@ -141,31 +142,6 @@ def compile_xml(xml: str, terrain_heights: np.ndarray | None = None) -> mujoco.M
     return spec.compile()
 
 
-def _load_spec(robot: RobotDescriptor) -> mujoco.MjSpec:
-    try:
-        spec = mujoco.MjSpec.from_file(str(robot.mjcf))
-    except ValueError as e:
-        first_line = str(e).strip().splitlines()[0]
-        raise UserInputError(f"Cannot load MJCF {robot.mjcf}: {first_line}") from None
-    # The descriptor is the one source of actuation: drop the file's own actuators, and the
-    # keyframes whose ctrl would no longer fit.
-    for element in [*spec.actuators, *spec.keys]:
-        spec.delete(element)
-    return spec
-
-
-def _check_robot_names(spec: mujoco.MjSpec, robot: RobotDescriptor) -> None:
-    hinges = [j.name for j in spec.joints if j.type != mujoco.mjtJoint.mjJNT_FREE]
-    bodies = [b.name for b in spec.bodies if b.name]
-    check_names("joint", robot.joints, hinges)
-    check_names(
-        "body", [robot.base_body, *robot.feet, *robot.fall_bodies, *robot.undesired_contact_bodies], bodies
-    )
-    base = spec.body(robot.base_body)
-    if not any(j.type == mujoco.mjtJoint.mjJNT_FREE for j in base.joints):
-        raise UserInputError(f"base_body {robot.base_body!r} has no free joint")
-
-
 def _add_pd_actuators(spec: mujoco.MjSpec, table: JointTable) -> None:
     """τ = clip(kp (q* − q) − kd q̇, −τmax, τmax), with ctrl holding the target q*.
 
@@ -187,34 +163,37 @@ def _add_pd_actuators(spec: mujoco.MjSpec, table: JointTable) -> None:
         )
 
 
-def _add_sensors(spec: mujoco.MjSpec, robot: RobotDescriptor) -> None:
-    body = mujoco.mjtObj.mjOBJ_BODY
+def _add_sensors(
+    spec: mujoco.MjSpec, feet: tuple[Part, ...], falls: tuple[Part, ...], undesired: tuple[Part, ...]
+) -> None:
+    """Per foot: ground contact (found, net force), position and linear velocity; per fall and
+    undesired-contact part: ground contact found. Sensor names are `<block>/<part name>`."""
 
-    def ground_contact(name: str, part: str, data: int) -> None:
+    def ground_contact(name: str, part: Part, data: int) -> None:
         spec.add_sensor(
             name=name,
             type=mujoco.mjtSensor.mjSENS_CONTACT,
-            objtype=body,
-            objname=part,
+            objtype=OBJECT_TYPE[part.kind],
+            objname=part.name,
             reftype=mujoco.mjtObj.mjOBJ_GEOM,
             refname=GROUND,
             intprm=[data, _REDUCE_NETFORCE, 1],
         )
 
-    for foot in robot.feet:
-        ground_contact(f"foot_contact/{foot}", foot, _CONTACT_FOUND | _CONTACT_FORCE)
-    for foot in robot.feet:
-        spec.add_sensor(
-            name=f"foot_pos/{foot}", type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objtype=body, objname=foot
-        )
-    for foot in robot.feet:
-        spec.add_sensor(
-            name=f"foot_vel/{foot}", type=mujoco.mjtSensor.mjSENS_FRAMELINVEL, objtype=body, objname=foot
-        )
-    for part in robot.fall_bodies:
-        ground_contact(f"fall_contact/{part}", part, _CONTACT_FOUND)
-    for part in robot.undesired_contact_bodies:
-        ground_contact(f"undesired_contact/{part}", part, _CONTACT_FOUND)
+    def frame(block: str, kind: mujoco.mjtSensor) -> None:
+        for foot in feet:
+            spec.add_sensor(
+                name=f"{block}/{foot.name}", type=kind, objtype=OBJECT_TYPE[foot.kind], objname=foot.name
+            )
+
+    for foot in feet:
+        ground_contact(f"foot_contact/{foot.name}", foot, _CONTACT_FOUND | _CONTACT_FORCE)
+    frame("foot_pos", mujoco.mjtSensor.mjSENS_FRAMEPOS)
+    frame("foot_vel", mujoco.mjtSensor.mjSENS_FRAMELINVEL)
+    for part in falls:
+        ground_contact(f"fall_contact/{part.name}", part, _CONTACT_FOUND)
+    for part in undesired:
+        ground_contact(f"undesired_contact/{part.name}", part, _CONTACT_FOUND)
 
 
 def _sensor_block(model: mujoco.MjModel, prefix: str, items: tuple[str, ...]) -> SensorBlock:
