@@ -72,7 +72,9 @@ class Robot:
     mjcf_sha256: str  # of mjcf's UTF-8 bytes
     base_body: str  # carries the free joint; the base_* terms are in its frame
     floor: str  # the ground geom: a horizontal plane
-    feet: tuple[str, ...]  # foot bodies, in foot_contact's order
+    # the feet, in foot_contact's order: each a body, geom or site of mjcf, whose ground contact the
+    # mjcf's contact sensor foot_contact/<name> reads
+    feet: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -125,7 +127,9 @@ class Commands:
 class Falls:
     """When a robot has fallen (training ends its episode)."""
 
-    contact_bodies: tuple[str, ...]  # any of these touches the floor
+    # any of these (bodies, geoms or sites of robot.mjcf, read by its sensors fall_contact/<name>)
+    # touches the floor
+    contact_bodies: tuple[str, ...]
     max_tilt: float | None  # rad between the base z axis and world z
     min_base_height: float | None  # m of the base above the floor
 
@@ -280,7 +284,7 @@ TERMS: dict[str, tuple[str, Term]] = {
         lambda r, t: r.last_action,
     ),
     "foot_contact": (
-        "1 where a foot body touches the floor, else 0, in robot.feet order",
+        "1 where a foot (body, geom or site) touches the floor, else 0, in robot.feet order",
         lambda r, t: r.foot_contact.astype(np.float64),
     ),
     "base_height": (
@@ -324,14 +328,14 @@ class Scene:
         hinges = [
             model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE
         ]
-        bodies = [model.body(b).name for b in range(model.nbody)]
+        bodies = [model.body(b).name for b in range(1, model.nbody)]
         for i, joint in enumerate(spec.joints):
             _check_name(f"{where}: joints[{i}].name", joint.name, hinges, "joint")
-        for field, names in (("base_body", [robot.base_body]), ("feet", robot.feet)):
-            for name in names:
-                _check_name(f"{where}: robot.{field}", name, bodies, "body")
-        for name in spec.falls.contact_bodies:
-            _check_name(f"{where}: falls.contact_bodies", name, bodies, "body")
+        _check_name(f"{where}: robot.base_body", robot.base_body, bodies, "body", "bodies")
+        self.foot_sensors = self._sensors("foot_contact", robot.feet, f"{where}: robot.feet")
+        self.fall_sensors = self._sensors(
+            "fall_contact", spec.falls.contact_bodies, f"{where}: falls.contact_bodies"
+        )
         geoms = [model.geom(g).name for g in range(model.ngeom)]
         _check_name(f"{where}: robot.floor", robot.floor, geoms, "geom")
         if len(spec.start.qpos) != model.nq or len(spec.start.qvel) != model.nv:
@@ -353,9 +357,17 @@ class Scene:
             [self._actuator(joint_id, f"{where}: joints[{i}]") for i, joint_id in enumerate(ids)]
         )
         self.default_pos = np.array([j.default_pos for j in spec.joints])
-        self.foot_bodies = np.array([model.body(b).id for b in robot.feet], dtype=int)
-        self.fall_bodies = np.array([model.body(b).id for b in spec.falls.contact_bodies], dtype=int)
         self._apply_control(spec, where)
+
+    def _sensors(self, block: str, names: Sequence[str], where: str) -> np.ndarray:
+        """The sensordata address of each part's contact sensor `<block>/<name>` (its contact count)."""
+        model, addresses = self.model, []
+        for name in names:
+            sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"{block}/{name}")
+            if sensor < 0 or model.sensor_type[sensor] != mujoco.mjtSensor.mjSENS_CONTACT:
+                raise DeployError(f"{where}: robot.mjcf has no contact sensor {block}/{name} for {name!r}")
+            addresses.append(model.sensor_adr[sensor])
+        return np.array(addresses, dtype=int)
 
     def _actuator(self, joint_id: int, where: str) -> int:
         model = self.model
@@ -391,7 +403,6 @@ class Scene:
     def read(self, data: mujoco.MjData, command: np.ndarray, last_action: np.ndarray) -> Reading:
         q, v = data.qpos, data.qvel
         quat = q[self.base_qpos + 3 : self.base_qpos + 7].copy()
-        touching = self.on_floor(data)
         return Reading(
             base_pos=q[self.base_qpos : self.base_qpos + 3].copy(),
             base_quat=quat,
@@ -401,24 +412,17 @@ class Scene:
             joint_pos=q[self.qpos_adr].copy(),
             default_joint_pos=self.default_pos,
             joint_vel=v[self.dof_adr].copy(),
-            foot_contact=np.isin(self.foot_bodies, touching),
+            foot_contact=data.sensordata[self.foot_sensors] > 0,
             floor_height=float(self.model.geom_pos[self.floor, 2]),
             command=np.asarray(command, dtype=np.float64),
             last_action=np.asarray(last_action, dtype=np.float64),
         )
 
-    def on_floor(self, data: mujoco.MjData) -> np.ndarray:
-        """Ids of the bodies with a geom in contact with the floor (from the last mj_step's contacts)."""
-        pairs = data.contact.geom[: data.ncon]  # [ncon, 2]
-        other = np.where(
-            pairs[:, 0] == self.floor, pairs[:, 1], np.where(pairs[:, 1] == self.floor, pairs[:, 0], -1)
-        )
-        return self.model.geom_bodyid[other[other >= 0]]
-
     def fallen(self, data: mujoco.MjData) -> bool:
-        """The spec's fall criteria: a fall body on the floor, too much tilt, or the base too low."""
+        """The spec's fall criteria: a fall part on the floor, too much tilt, or the base too low. Contacts
+        are the sensors' of the last mj_step (or mj_forward)."""
         falls = self.spec.falls
-        if np.isin(self.fall_bodies, self.on_floor(data)).any():
+        if (data.sensordata[self.fall_sensors] > 0).any():
             return True
         quat = data.qpos[self.base_qpos + 3 : self.base_qpos + 7]
         tilt = math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (quat[1] ** 2 + quat[2] ** 2))))
@@ -428,9 +432,11 @@ class Scene:
         return falls.min_base_height is not None and bool(height < falls.min_base_height)
 
 
-def _check_name(field: str, name: str, valid: Sequence[str], kind: str) -> None:
+def _check_name(field: str, name: str, valid: Sequence[str], kind: str, plural: str = "") -> None:
     if name not in valid:
-        raise DeployError(f"{field} {name!r} is not a {kind} of robot.mjcf; its {kind}s are {sorted(valid)}")
+        raise DeployError(
+            f"{field} {name!r} is not a {kind} of robot.mjcf; its {plural or kind + 's'} are {sorted(valid)}"
+        )
 
 
 # --- the policy loop ----------------------------------------------------------------------------

@@ -274,7 +274,6 @@ def _check_scene(rollout: Rollout, path: Path) -> None:
     except ValueError as e:
         first_line = (str(e).strip().splitlines() or ["?"])[0]
         raise UserInputError(f"{path}: its scene_xml does not compile: {first_line}") from None
-    body_names = [model.body(b).name for b in range(model.nbody)]
     problems = [
         (model.nq != rollout.qpos.shape[2], f"{model.nq} joint positions, the file {rollout.qpos.shape[2]}"),
         (
@@ -283,7 +282,13 @@ def _check_scene(rollout: Rollout, path: Path) -> None:
         ),
         (mujoco.mjtJoint.mjJNT_FREE not in model.jnt_type, "no free joint (a robot's base)"),
         (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, GROUND) < 0, f"no ground geom {GROUND!r}"),
-        (any(f not in body_names for f in rollout.foot_names), f"not every foot of {rollout.foot_names}"),
+        (
+            any(
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"foot_pos/{f}") < 0
+                for f in rollout.foot_names
+            ),
+            f"not every foot of {rollout.foot_names} (a foot_pos/<foot> sensor each)",
+        ),
     ]
     for bad, what in problems:
         if bad:

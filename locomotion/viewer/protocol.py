@@ -20,7 +20,7 @@ class LiveSource(Protocol):
     policy_dt: float  # seconds per step
     num_robots: int
     reward_names: list[str]  # [K], the order of Frame.rewards
-    foot_names: list[str]  # [F] foot bodies, the order of Frame.foot_contact
+    foot_names: list[str]  # [F] the feet (bodies, geoms or sites), the order of Frame.foot_contact
     command_ranges: np.ndarray  # [3, 2] low, high of vx (m/s), vy (m/s), yaw rate (rad/s)
     terrain_heights: np.ndarray  # [rows, cols] m of a heightfield floor; empty on flat ground
 

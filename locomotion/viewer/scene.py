@@ -27,6 +27,10 @@ CONTACT_RADIUS = 0.035  # m: a foot touching the ground gets a marker this size,
 MAX_TERRAIN_VERTICES = 250_000
 
 _G = mujoco.mjtGeom
+_PRIMITIVES = {
+    int(t)
+    for t in (_G.mjGEOM_SPHERE, _G.mjGEOM_ELLIPSOID, _G.mjGEOM_BOX, _G.mjGEOM_CYLINDER, _G.mjGEOM_CAPSULE)
+}
 UNIT_MESHES = {  # name -> the unit shape, as a trimesh (vertices [V, 3], faces [F, 3])
     "box": trimesh.creation.box(extents=(2.0, 2.0, 2.0)),
     "sphere": trimesh.creation.icosphere(subdivisions=2, radius=1.0),
@@ -47,20 +51,40 @@ class Parts:
 
 
 def robot_parts(model: mujoco.MjModel) -> dict[str, Parts]:
-    """The visible geoms of every body but the world, grouped by the unit mesh that draws them."""
+    """The geoms that draw every body but the world, grouped by the unit mesh that draws them.
+
+    A body is drawn by its visible primitive geoms (groups 0-2, not transparent); a body without any,
+    e.g. one whose visual meshes a descriptor dropped (`visual_meshes = "drop"`) or whose visuals are
+    meshes, by its colliding primitive geoms, whatever their group. A body that has only meshes to
+    show is refused, naming one."""
     pieces: dict[str, list[tuple]] = {kind: [] for kind in UNIT_MESHES}  # rows of Parts' fields
-    for geom in range(model.ngeom):
+    for geom in _drawn_geoms(model):
         rgba = _geom_rgba(model, geom)
-        body = model.geom_bodyid[geom]
-        if body == 0 or model.geom_group[geom] not in VISIBLE_GROUPS or rgba[3] == 0:
-            continue
         rgb = (255 * rgba[:3]).astype(np.uint8)
         quat = model.geom_quat[geom]
         for kind, offset, scale in _unit_pieces(model, geom):
             shift = np.zeros(3)
             mujoco.mju_rotVecQuat(shift, np.asarray(offset, dtype=np.float64), quat)
-            pieces[kind].append((geom, body, model.geom_pos[geom] + shift, quat, scale, rgb))
+            pieces[kind].append(
+                (geom, model.geom_bodyid[geom], model.geom_pos[geom] + shift, quat, scale, rgb)
+            )
     return {kind: _stack(found) for kind, found in pieces.items() if found}
+
+
+def _drawn_geoms(model: mujoco.MjModel) -> list[int]:
+    drawn = []
+    for body in range(1, model.nbody):
+        geoms = [int(g) for g in np.flatnonzero(model.geom_bodyid == body)]
+        primitive = [g for g in geoms if int(model.geom_type[g]) in _PRIMITIVES]
+        visible = [
+            g for g in primitive if model.geom_group[g] in VISIBLE_GROUPS and _geom_rgba(model, g)[3] > 0
+        ]
+        touching = [g for g in primitive if model.geom_contype[g] or model.geom_conaffinity[g]]
+        meshes = [g for g in geoms if g not in primitive and model.geom_group[g] in VISIBLE_GROUPS]
+        if not visible and not touching and meshes:
+            _unit_pieces(model, int(meshes[0]))  # refuses it, by name
+        drawn += visible or touching
+    return drawn
 
 
 def _stack(pieces: list[tuple]) -> Parts:
@@ -99,7 +123,8 @@ def _unit_pieces(model: mujoco.MjModel, geom: int) -> list[tuple[str, tuple[floa
     name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"#{geom}"
     raise UserInputError(
         f"The viewer draws primitive geoms (box, sphere, capsule, cylinder, ellipsoid); geom {name!r} is a "
-        f"{mujoco.mjtGeom(kind).name.removeprefix('mjGEOM_').lower()}"
+        f"{mujoco.mjtGeom(kind).name.removeprefix('mjGEOM_').lower()}, and its body has no primitive to "
+        'draw instead (a descriptor\'s visual_meshes = "drop" removes mesh geoms)'
     )
 
 
@@ -107,6 +132,28 @@ def _geom_rgba(model: mujoco.MjModel, geom: int) -> np.ndarray:
     """The colour MuJoCo draws: the material's when the geom has one."""
     material = model.geom_matid[geom]
     return model.mat_rgba[material] if material >= 0 else model.geom_rgba[geom]
+
+
+def foot_anchors(model: mujoco.MjModel, foot_names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Per foot, the body its marker is fixed to [F] and the marker's place in that body's frame
+    [F, 3]: a geom's or site's centre, a body's origin. The scene's `foot_pos/<name>` sensor says
+    which the foot is (a descriptor's feet are bodies, geoms or sites)."""
+    bodies, offsets = [], []
+    for name in foot_names:
+        sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"foot_pos/{name}")
+        if sensor < 0:
+            raise UserInputError(f"The scene has no sensor foot_pos/{name} for its foot {name!r}")
+        kind, obj = model.sensor_objtype[sensor], model.sensor_objid[sensor]
+        if kind == mujoco.mjtObj.mjOBJ_GEOM:
+            bodies.append(model.geom_bodyid[obj])
+            offsets.append(model.geom_pos[obj])
+        elif kind == mujoco.mjtObj.mjOBJ_SITE:
+            bodies.append(model.site_bodyid[obj])
+            offsets.append(model.site_pos[obj])
+        else:
+            bodies.append(obj)
+            offsets.append(np.zeros(3))
+    return np.array(bodies, dtype=int), np.array(offsets, dtype=np.float32).reshape(-1, 3)
 
 
 def part_poses(parts: Parts, body_pos: np.ndarray, body_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -217,7 +264,7 @@ class RobotView:
         self.offsets = offsets.astype(np.float32)  # [R, 3]
         self.size = robot_size(model)
         self.base_body = base_body(model)
-        self._feet = np.array([model.body(foot).id for foot in foot_names])
+        self._feet, self._foot_offsets = foot_anchors(model, foot_names)
         self._parts = robot_parts(model)
         robots = len(offsets)
         self._meshes = {}
@@ -256,7 +303,10 @@ class RobotView:
             positions, wxyzs = part_poses(parts, body_pos, frame.body_quat)
             self._meshes[kind].batched_positions = positions
             self._meshes[kind].batched_wxyzs = wxyzs
-        self._contacts.batched_positions = body_pos[:, self._feet].reshape(-1, 3)
+        feet = torch.from_numpy(body_pos[:, self._feet])  # [R, F, 3]
+        offsets = torch.from_numpy(self._foot_offsets).expand_as(feet)
+        turned = rotate(torch.from_numpy(frame.body_quat[:, self._feet]), offsets)
+        self._contacts.batched_positions = (feet + turned).reshape(-1, 3).numpy()
         touching = frame.foot_contact.reshape(-1)  # [R·F]
         self._contacts.batched_scales = np.where(touching, CONTACT_RADIUS, 0.0).astype(np.float32)
 

@@ -11,7 +11,14 @@ from locomotion.errors import UserInputError
 from locomotion.robot import load_robot
 from locomotion.sim.scene import build_scene
 from locomotion.terrain.grid import generate
-from locomotion.viewer.scene import heightfield_mesh, part_poses, robot_offsets, robot_parts, robot_size
+from locomotion.viewer.scene import (
+    foot_anchors,
+    heightfield_mesh,
+    part_poses,
+    robot_offsets,
+    robot_parts,
+    robot_size,
+)
 
 
 def _posed(model: mujoco.MjModel, seed: int) -> mujoco.MjData:
@@ -48,6 +55,20 @@ def test_parts_sit_where_mujoco_puts_their_geoms(robot_scene):
         if kind == "sphere":
             expected[:, 2] = np.where(model.geom_type[p.geom] == capsule, model.geom_size[p.geom, 1], 0.0)
         np.testing.assert_allclose(np.abs(local), expected, atol=1e-6)
+
+
+def test_a_robot_whose_meshes_were_dropped_is_drawn_by_its_collision_geoms(quad_scene):
+    model = quad_scene.model  # visual_meshes = "drop": only the group-3 collision geoms remain
+    drawn = set(np.concatenate([p.geom for p in robot_parts(model).values()]))
+    colliding = {g for g in range(model.ngeom) if model.geom_bodyid[g] and model.geom_conaffinity[g]}
+    assert len(colliding) == 17 and drawn == colliding
+
+
+def test_foot_markers_sit_on_foot_geoms(quad_scene):
+    model = quad_scene.model
+    bodies, offsets = foot_anchors(model, ["FR", "RL"])  # geoms 0.213 m down their calves
+    assert [model.body(b).name for b in bodies] == ["FR_calf", "RL_calf"]
+    np.testing.assert_allclose(offsets, [[0, 0, -0.213]] * 2, atol=1e-7)
 
 
 def test_a_mesh_geom_is_refused_by_name():
