@@ -343,11 +343,12 @@ def save_config(config: TaskConfig, path: Path) -> None:
     write_text_atomic(path, json.dumps(to_dict(config), indent=2) + "\n")
 
 
-def read_config(path: Path) -> TaskConfig:
+def read_config(path: Path, overrides: tuple[str, ...] = ()) -> TaskConfig:
+    """A run directory's resolved config (`config.json`), with `key=value` overrides."""
     try:
         raw = json.loads(path.read_text())
     except FileNotFoundError:
         raise UserInputError(f"No resolved config at {path}: is this a run directory?") from None
     except json.JSONDecodeError as e:
         raise UserInputError(f"Corrupt config {path}: {e}") from None
-    return config_from_dict(raw)
+    return config_from_dict(raw, overrides)

@@ -25,7 +25,6 @@ from locomotion.robot import load_robot
 from locomotion.sim.scene import Scene, build_scene
 from locomotion.train.checkpoint import load_checkpoint
 
-
 # A robot of a user's own, in MuJoCo Menagerie's conventions, with a task file of its own (tests/robots/).
 QUAD_DIR = Path(__file__).resolve().parent / "robots" / "quad"
 QUAD_ROBOT = QUAD_DIR / "quad.toml"

@@ -14,7 +14,7 @@ from locomotion.cli.common import (
     check_output_file,
     formatter,
 )
-from locomotion.config import load_task
+from locomotion.cli.runs import TARGET_HELP, task_and_checkpoint
 from locomotion.evaluate import (
     eval_env,
     evaluate,
@@ -23,9 +23,7 @@ from locomotion.evaluate import (
     save_terrain_matrix,
     terrain_matrix,
 )
-from locomotion.policy import bundled_policy
 from locomotion.sim.device import resolve_device
-from locomotion.train.checkpoint import load_checkpoint
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -38,8 +36,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--terrain-matrix, robots walk eval.terrain_command on every tile type x level instead: "
         "success rate, distance and tracking error per cell, as CSV, JSON and a heatmap.",
     )
-    p.add_argument("task", help="bundled task name or task .toml path")
-    p.add_argument("--checkpoint", type=Path, help="model_<i>.pt (default: the task's bundled policy)")
+    p.add_argument("task", metavar="TASK_OR_RUN", help=TARGET_HELP)
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        help="model_<i>.pt (default: a run's newest checkpoint, or the task's bundled policy)",
+    )
     add_env_options(p, "envs (default: commands x eval.envs_per_command; with --terrain-matrix: per cell)")
     p.add_argument(
         "--json", type=Path, default=None, help="where to write the report (default: eval-<task>.json)"
@@ -54,9 +56,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    task = load_task(args.task, tuple(args.overrides))
-    checkpoint = args.checkpoint or bundled_policy(task.name)
-    load_checkpoint(checkpoint)
+    task, checkpoint = task_and_checkpoint(args.task, args.checkpoint, tuple(args.overrides))
     device = resolve_device(args.device)
     if args.terrain_matrix:
         out = args.out or Path(f"eval-{task.name}-terrain")

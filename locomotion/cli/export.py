@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from locomotion.cli.common import check_output_dir, formatter
+from locomotion.cli.runs import export_checkpoint
 from locomotion.export import export
 
 
@@ -17,12 +18,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description="policy.json describes everything a runtime needs besides the network: robot and "
         "MJCF, PD gains, timing, observation terms, commands. `locomotion sim2sim` runs the folder.",
     )
-    p.add_argument("checkpoint", type=Path, help="model_<i>.pt")
+    p.add_argument(
+        "checkpoint",
+        type=Path,
+        metavar="CHECKPOINT_OR_RUN",
+        help="model_<i>.pt, or a run directory (its newest)",
+    )
     p.add_argument("--out", type=Path, default=None, help="output folder (default: beside the checkpoint)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> None:
-    check_output_dir(args.out if args.out is not None else args.checkpoint.parent)
-    for path in export(args.checkpoint, args.out):
+    checkpoint = export_checkpoint(args.checkpoint)
+    check_output_dir(args.out if args.out is not None else checkpoint.parent)
+    for path in export(checkpoint, args.out):
         print(f"wrote {path}")

@@ -15,18 +15,20 @@ from locomotion.cli.common import (
     positive,
 )
 from locomotion.cli.replay import add_server_options
-from locomotion.config import load_task
+from locomotion.cli.runs import TARGET_HELP, task_and_checkpoint
 from locomotion.evaluate import play
-from locomotion.policy import bundled_policy
-from locomotion.train.checkpoint import load_checkpoint
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "play", help="run a trained policy and print its tracking", formatter_class=formatter()
     )
-    p.add_argument("task", help="bundled task name or task .toml path")
-    p.add_argument("--checkpoint", type=Path, help="model_<i>.pt (default: the task's bundled policy)")
+    p.add_argument("task", metavar="TASK_OR_RUN", help=TARGET_HELP)
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        help="model_<i>.pt (default: a run's newest checkpoint, or the task's bundled policy)",
+    )
     add_env_options(p, "robots (default: 16; 4 with --viewer on the CPU)")
     p.add_argument(
         "--steps",
@@ -42,9 +44,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    task = load_task(args.task)
-    checkpoint = args.checkpoint or bundled_policy(task.name)
-    load_checkpoint(checkpoint)  # a missing or bad file fails now, before the env is built
+    task, checkpoint = task_and_checkpoint(args.task, args.checkpoint)  # a bad file fails now
     if args.record:
         check_output_file(args.record, ".npz")
     if args.viewer:

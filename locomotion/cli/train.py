@@ -26,6 +26,7 @@ from locomotion.cli.common import (
     positive,
     positive_float,
 )
+from locomotion.cli.runs import command, resumed_run
 from locomotion.config import load_task, read_config
 from locomotion.env.managers import check_terms
 from locomotion.errors import UserInputError
@@ -64,7 +65,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--run-dir", type=Path, help="where the run goes (default: runs/<task>/<date_time>)")
     add_overrides(p)
     p.add_argument(
-        "--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint"
+        "--resume",
+        type=Path,
+        metavar="RUN_DIR",
+        help="continue the run in RUN_DIR (or the run of its newest checkpoint) from its last checkpoint",
     )
     p.add_argument(
         "--log-git-diff",
@@ -134,9 +138,10 @@ def run(args: argparse.Namespace) -> None:
         if where.is_main and has_checkpoint(request.run_dir):
             print(f"\nContinue from its last checkpoint with:  locomotion train --resume {request.run_dir}")
         raise
-    if last is not None:
+    if last is not None:  # the run carries its task: these work for a task file of the user's own too
         print(f"Last checkpoint: {last}")
-        print(f"Watch it:  locomotion play {request.task.name} --checkpoint {last}")
+        print(f"Watch it:  {command('locomotion', 'play', request.run_dir)}")
+        print(f"Evaluate it:  {command('locomotion', 'eval', request.run_dir)}")
 
 
 def _launch_torchrun(args: argparse.Namespace) -> NoReturn:
@@ -172,7 +177,7 @@ def _default_run_dir(task_name: str) -> Path:
 
 
 def _resume_request(args: argparse.Namespace) -> TrainRequest:
-    run_dir = args.resume
+    run_dir = resumed_run(args.resume)
     if not (run_dir / "config.json").is_file():
         raise UserInputError(f"--resume {run_dir}: not a run directory (no config.json)")
     check_output_dir(run_dir)  # it gets checkpoints and logs

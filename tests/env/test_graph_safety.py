@@ -5,12 +5,14 @@ both curricula; and it never syncs the host."""
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 import torch
 
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
+from tests.conftest import QUAD_TASK
 from tests.graph_replay import NotCapturable, record
 
 NUM_ENVS = 6
@@ -47,7 +49,10 @@ def outputs(env: LocomotionEnv, result) -> dict[str, torch.Tensor]:
     }
 
 
-@pytest.mark.parametrize("task_name", ["go1-flat", "g1-flat", "go1-rough"])
+# the quad's task file reads its feet from foot geoms inside the calves (tests/robots/quad)
+@pytest.mark.parametrize(
+    "task_name", ["go1-flat", "g1-flat", "go1-rough", str(QUAD_TASK)], ids=lambda name: Path(name).stem
+)
 def test_replayed_step_follows_eager_stepping_exactly(task_name):
     task = busy(task_name)
     eager = LocomotionEnv(task, NUM_ENVS, device="cpu", seed=3)
