@@ -175,11 +175,10 @@ def _check_apart_from_feet(
         for geom in touching_geoms(spec, part):
             foot = next((f for g, f in foot_geoms if g == geom), None)
             if foot is not None:
-                what = f"foot {foot.kind} {foot.name!r}" if foot.kind != "body" else "a foot"
                 raise UserInputError(
-                    f"{robot.source}: {key}: {part.kind} {part.name!r} holds {what}, so every step would "
-                    f"count as its contact; name {body_of(spec, part)!r}'s other geoms instead (name them "
-                    "in the MJCF if they have no names)"
+                    f"{robot.source}: {key}: {part.kind} {part.name!r} holds foot {foot.kind} {foot.name!r}, "
+                    f"so every step would count as its contact; name {body_of(spec, part).name!r}'s other "
+                    "geoms instead (name them in the MJCF if they have no names)"
                 )
 
 

@@ -60,12 +60,12 @@ def find_parts(spec: mujoco.MjSpec, names: Sequence[str], key: str, source: Path
     return tuple(parts)
 
 
-def body_of(spec: mujoco.MjSpec, part: Part) -> str:
-    """The name of the body that holds `part` (a body holds itself)."""
+def body_of(spec: mujoco.MjSpec, part: Part) -> mujoco.MjsBody:
+    """The body that holds `part` (a body holds itself)."""
     if part.kind == "body":
-        return part.name
+        return spec.body(part.name)
     element = spec.geom(part.name) if part.kind == "geom" else spec.site(part.name)
-    return element.parent.name
+    return element.parent
 
 
 def colliding(geom: mujoco.MjsGeom) -> bool:
@@ -77,8 +77,7 @@ def touching_geoms(spec: mujoco.MjSpec, part: Part) -> list[mujoco.MjsGeom]:
     geom itself, or a site's body's (a site sees the contacts inside it, of whatever geom)."""
     if part.kind == "geom":
         return [spec.geom(part.name)]
-    body = spec.body(body_of(spec, part))
-    return [g for g in body.geoms if colliding(g)]
+    return [g for g in body_of(spec, part).geoms if colliding(g)]
 
 
 def model_id(model: mujoco.MjModel, part: Part) -> int:

@@ -51,7 +51,6 @@ class Scene:
     home_qpos: np.ndarray  # [nq] default pose standing on the ground
     base_body: int
     feet: tuple[Part, ...]  # the descriptor's feet, each a body, geom or site
-    falls: tuple[Part, ...]  # its fall_bodies
     foot_contact: SensorBlock  # per foot: found, force xyz
     foot_pos: SensorBlock  # per foot: world position
     foot_vel: SensorBlock  # per foot: world linear velocity
@@ -92,7 +91,6 @@ def build_scene(robot: RobotDescriptor, dt: float = 0.005, terrain: Terrain | No
         home_qpos=home,
         base_body=model.body(robot.base_body).id,
         feet=mjcf.feet,
-        falls=mjcf.falls,
         foot_contact=_sensor_block(model, "foot_contact", robot.feet),
         foot_pos=_sensor_block(model, "foot_pos", robot.feet),
         foot_vel=_sensor_block(model, "foot_vel", robot.feet),

@@ -17,6 +17,7 @@ from locomotion.sim.batched import buffer_sizes
 from locomotion.sim.mjcf import robot_mjcf
 from locomotion.sim.scene import build_scene
 from tests.conftest import QUAD_DIR
+from tests.test_robot import write_user_robot
 
 # quad.xml after its mesh geoms go: a trunk box, and per leg a hip, thigh and calf capsule and a foot
 # sphere (in the calf): 17 colliding geoms, C(17, 2) = 136 pairs. MuJoCo never lets a body's geoms
@@ -57,6 +58,17 @@ def test_the_projects_option_replaces_the_files_and_one_note_says_what_changed(t
     assert "foot condim 6 -> 3" in line
     build_scene(load_robot(path))
     assert notes(capsys) == []  # once per process
+
+
+def test_the_note_names_the_integrator_and_timestep_the_file_set(tmp_path, capsys):
+    path = write_user_robot(tmp_path)
+    mjcf = tmp_path / "biped.xml"
+    mjcf.write_text(
+        mjcf.read_text().replace("<worldbody>", '<option timestep="0.002" integrator="RK4"/><worldbody>')
+    )
+    build_scene(load_robot(path))
+    (line,) = notes(capsys)
+    assert "<option> replaced (timestep 0.002 -> 0.005, integrator rk4 -> implicitfast;" in line
 
 
 def test_option_keep_keeps_the_files_but_its_timestep(tmp_path, capsys):
