@@ -195,7 +195,7 @@ class PPOConfig:
 
 @dataclass(frozen=True)
 class OffPolicyConfig:
-    """What SAC and TD3 share (`locomotion/algos/`). Defaults follow FastTD3 / FastSAC (Seo et al.,
+    """What SAC, TD3 and DDPG share (`locomotion/algos/`). Defaults follow FastTD3 / FastSAC (Seo et al.,
     2025): thousands of envs, large batches, several updates per env step, replay on the device."""
 
     # env steps of all envs per iteration, then their gradient updates
@@ -228,9 +228,12 @@ class OffPolicyConfig:
 
 @dataclass(frozen=True)
 class TD3Config(OffPolicyConfig):
-    """TD3 (Fujimoto et al., 2018) with FastTD3's per-env exploration noise."""
+    """TD3 (Fujimoto et al., 2018) with FastTD3's per-env exploration noise. TD3's three changes to
+    DDPG are settings: with all three off this is DDPG (`[algo.ddpg]`, `--algo ddpg`)."""
 
-    # d: the actor and the targets update every d critic updates
+    twin_critics: bool = True  # clipped double-Q: y takes the min of two target critics; false: one
+    target_policy_smoothing: bool = True  # ã' = π'(s') + clipped noise; false: ã' = π'(s')
+    # d: the actor and the targets update every d critic updates; 1: no delay
     policy_delay: Annotated[int, AT_LEAST_ONE] = 2
     # per-env σ, drawn at each reset; × action_bound
     exploration_std: Annotated[tuple[float, float], Range(ge=0, ordered="<=")] = (0.2, 0.8)
@@ -252,9 +255,14 @@ class SACConfig(OffPolicyConfig):
 
 @dataclass(frozen=True)
 class AlgoConfig:
+    """Each algorithm's settings. A table's defaults are its field's default: `ddpg` is TD3 with its
+    three changes off (Lillicrap et al., 2016, as the TD3 paper runs it), and keys set under
+    `[algo.ddpg]` change that preset, not TD3's defaults."""
+
     ppo: PPOConfig = PPOConfig()
     sac: SACConfig = SACConfig()
     td3: TD3Config = TD3Config()
+    ddpg: TD3Config = TD3Config(twin_critics=False, target_policy_smoothing=False, policy_delay=1)
 
 
 @dataclass(frozen=True)

@@ -83,7 +83,7 @@ class Actions:
 
     scale: float
     clip: float | None  # the runtime clips a to ±clip first; None: unclipped, as in training
-    bound: float | None  # the graph bounds a to ±bound (tanh; SAC, TD3); None: unbounded (PPO)
+    bound: float | None  # the graph bounds a to ±bound (tanh; SAC, TD3, DDPG); None: unbounded (PPO)
 
 
 @dataclass(frozen=True)
@@ -157,7 +157,7 @@ class PolicySpec:
 
     schema_version: int
     task: str
-    algo: str  # ppo, sac or td3
+    algo: str  # ppo, sac, td3 or ddpg
     onnx: str  # the graph's file beside policy.json: input "obs", output "actions"
     robot: Robot
     joints: tuple[Joint, ...]  # in action order

@@ -80,7 +80,7 @@ def convert(tp: Any, value: Any, where: str) -> Any:
             valid.check(value, where)
         return value
     if dataclasses.is_dataclass(tp):
-        return _build_dataclass(tp, value, where)
+        return _build_dataclass(tp, value, where, None)
     if origin is typing.Literal:
         if value not in typing.get_args(tp):
             raise UserInputError(f"{where}: {value!r} is not one of {list(typing.get_args(tp))}")
@@ -123,7 +123,9 @@ def convert(tp: Any, value: Any, where: str) -> Any:
     raise TypeError(f"{where}: unsupported field type {tp!r}")  # a bug in a config class, not user input
 
 
-def _build_dataclass(cls: Any, value: Any, where: str) -> Any:
+def _build_dataclass(cls: Any, value: Any, where: str, preset: Any) -> Any:
+    """`cls` from the table `value`; keys it leaves out take `preset`'s values (an instance of `cls`,
+    the field's default), else the class's defaults."""
     _expect(isinstance(value, Mapping), "a table", value, where)
     hints = typing.get_type_hints(cls, include_extras=True)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init and not f.metadata.get(LOADED)}
@@ -141,8 +143,12 @@ def _build_dataclass(cls: Any, value: Any, where: str) -> Any:
         if name == rest:
             continue
         path = f"{where}.{name}" if where else name
-        if name in value:
+        if name in value and dataclasses.is_dataclass(field.default):  # a table with a preset
+            kwargs[name] = _build_dataclass(hints[name], value[name], path, field.default)
+        elif name in value:
             kwargs[name] = convert(hints[name], value[name], path)
+        elif preset is not None:
+            kwargs[name] = getattr(preset, name)
         elif field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
             raise UserInputError(f"Missing key {path!r}")
     built = cls(**kwargs)

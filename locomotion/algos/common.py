@@ -1,5 +1,5 @@
-"""What SAC and TD3 share: networks, the observation normalizer, the Polyak update, the policy that
-play and export run, and the skeleton of an update (twin critics, targets, optimizers, autocast,
+"""What SAC, TD3 and DDPG share: networks, the observation normalizer, the Polyak update, the policy
+that play and export run, and the skeleton of an update (critics, targets, optimizers, autocast,
 compile, checkpoint state)."""
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def frozen_copy(module: nn.Module) -> nn.Module:
 
 
 def critic_loss(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Both critics' squared TD error, from Q_j(s, a) [2, B] and the target y [B]."""
+    """Every critic's squared TD error, from Q_j(s, a) [J, B] and the target y [B]."""
     # L(φ) = Σ_j mean (Q_j(s, a) − y)²
     return (q - target).square().mean(1).sum()
 
@@ -126,18 +126,19 @@ class PlayPolicy(nn.Module):
         return copy.deepcopy(self.policy)
 
 
-class DoubleQ(nn.Module):
-    """Q_1(s, a) and Q_2(s, a): two critics on normalized critic observations [B, d] and actions [B, |A|]."""
+class Critics(nn.Module):
+    """Q_1(s, a) .. Q_J(s, a): J critics (two for clipped double-Q, one for DDPG) on normalized critic
+    observations [B, d] and actions [B, |A|]."""
 
-    def __init__(self, cfg: OffPolicyConfig, obs_dim: int, num_actions: int):
+    def __init__(self, cfg: OffPolicyConfig, obs_dim: int, num_actions: int, count: int):
         super().__init__()
         self.normalizer = Normalizer(obs_dim) if cfg.obs_normalization else nn.Identity()
         self.q = nn.ModuleList(
-            mlp(obs_dim + num_actions, cfg.critic_hidden_dims, 1, cfg.activation) for _ in range(2)
+            mlp(obs_dim + num_actions, cfg.critic_hidden_dims, 1, cfg.activation) for _ in range(count)
         )
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Q_1 and Q_2, [2, B]."""
+        """Q_1 .. Q_J, [J, B]."""
         x = torch.cat([self.normalizer(obs), actions], dim=1)
         return torch.stack([q(x).squeeze(1) for q in self.q])
 
@@ -151,7 +152,8 @@ class OffPolicyAlgorithm:
 
     One `update` is a critic step toward y = `compute_target(batch)`; every `policy_delay`-th one is
     followed by `actor_step` and the Polyak update of the targets. The actor reads the `policy`
-    group; the critics read `critic_group` (privileged, when the task has a `critic` group).
+    group; the `num_critics` critics read `critic_group` (privileged, when the task has a `critic`
+    group).
     Subclasses set `actor_heads` and implement `explore`, `compute_target`, `compute_actor_loss`
     (compiled with `compute_critic_loss` when `compile` is on) and `actor_step`.
     """
@@ -167,10 +169,11 @@ class OffPolicyAlgorithm:
         num_envs: int,
         critic_group: str,
         device: str,
+        num_critics: int = 2,
     ):
         self.cfg, self.critic_group, self.device = cfg, critic_group, device
         self.actor = TanhPolicy(cfg, obs_dims["policy"], num_actions, self.actor_heads).to(device)
-        self.critic = DoubleQ(cfg, obs_dims[critic_group], num_actions).to(device)
+        self.critic = Critics(cfg, obs_dims[critic_group], num_actions, num_critics).to(device)
         self.critic_target = frozen_copy(self.critic)
         self.actor_optimizer = self._adamw(self.actor, cfg.actor_learning_rate)
         self.critic_optimizer = self._adamw(self.critic, cfg.critic_learning_rate)
@@ -211,7 +214,7 @@ class OffPolicyAlgorithm:
         raise NotImplementedError
 
     def compute_critic_loss(self, batch: Batch) -> torch.Tensor:
-        """Both critics' squared error against the target, on a batch."""
+        """Every critic's squared error against the target, on a batch."""
         with torch.no_grad(), self.autocast():
             target = self.compute_target(batch).float()
         with self.autocast():

@@ -1,4 +1,4 @@
-"""The off-policy training loop that SAC and TD3 share: collect, replay, update, log, checkpoint.
+"""The off-policy training loop that SAC, TD3 and DDPG share: collect, replay, update, log, checkpoint.
 
 One iteration is `steps_per_iteration` steps of every env, each stored in the replay buffer, then
 `steps_per_iteration × updates_per_step` gradient updates on batches drawn from it (none until it
@@ -55,7 +55,7 @@ class Means:
 
 
 class OffPolicyRunner:
-    """SAC or TD3 on `env`, with what `train` uses of PPO's Runner: `restore` and `learn`.
+    """SAC, TD3 or DDPG on `env`, with what `train` uses of PPO's Runner: `restore` and `learn`.
 
     Each env step of the collection (explore, env step, store) replays from CUDA graphs, like
     PPO's; what it logs adds up on the device until the iteration ends.

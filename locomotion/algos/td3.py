@@ -1,6 +1,13 @@
-"""TD3 (Fujimoto et al., 2018): a deterministic actor, clipped double-Q, target-policy smoothing, and
-actor and target updates delayed to every d-th critic update. Exploration follows FastTD3 (Seo et
-al., 2025): Gaussian noise whose scale each env draws anew at every reset.
+"""TD3 (Fujimoto et al., 2018) and DDPG (Lillicrap et al., 2016): a deterministic actor trained
+through the critic, with TD3's three changes to DDPG as settings (`TD3Config`):
+
+- `twin_critics`: clipped double-Q, y = r + γ(1 − d) min_j Q'_j(s', ã'); off: one critic, Q'(s', ã');
+- `target_policy_smoothing`: ã' = clip(π'(s') + clip(ε, −c, c)); off: ã' = π'(s');
+- `policy_delay` d: the actor and the targets update every d-th critic update; 1: every update.
+
+DDPG (`--algo ddpg`) is all three off: y = r + γ(1 − d) Q'(s', π'(s')), as the TD3 paper's
+re-tuned DDPG; like TD3 here, it explores as FastTD3 (Seo et al., 2025) does, with Gaussian noise
+whose scale each env draws anew at every reset (not the original's Ornstein-Uhlenbeck noise).
 
 With n-step returns, γ in the equations stands for γⁿ (`Batch.discount`).
 """
@@ -29,13 +36,13 @@ def smoothed_target_action(
 def td_target(
     rewards: torch.Tensor, bootstrap: torch.Tensor, discount: torch.Tensor, next_q: torch.Tensor
 ) -> torch.Tensor:
-    """y [B] from r, 1 − d and γ [B], and the target critics' Q'_j(s', ã') [2, B]."""
-    # y = r + γ(1 − d) min_j Q'_j(s', ã')
+    """y [B] from r, 1 − d and γ [B], and the target critics' Q'_j(s', ã') [J, B] (J = 1: DDPG's)."""
+    # y = r + γ(1 − d) min_j Q'_j(s', ã')   (one critic: y = r + γ(1 − d) Q'(s', ã'))
     return rewards + discount * bootstrap * next_q.min(0).values
 
 
 def actor_loss(q1: torch.Tensor) -> torch.Tensor:
-    """The deterministic policy gradient's loss, from Q_1(s, π(s)) [B] alone."""
+    """The deterministic policy gradient's loss, from Q_1(s, π(s)) [B] alone (DDPG's one critic)."""
     # L(θ) = −mean Q_1(s, π_θ(s))
     return -q1.mean()
 
@@ -50,8 +57,10 @@ class TD3(OffPolicyAlgorithm):
         critic_group: str,
         device: str,
     ):
-        super().__init__(cfg, obs_dims, num_actions, num_envs, critic_group, device)
+        num_critics = 2 if cfg.twin_critics else 1
+        super().__init__(cfg, obs_dims, num_actions, num_envs, critic_group, device, num_critics)
         self.policy_delay = cfg.policy_delay
+        self.target_policy_smoothing = cfg.target_policy_smoothing
         self.actor_target = frozen_copy(self.actor)
         bound = cfg.action_bound
         self.exploration_std = tuple(s * bound for s in cfg.exploration_std)
@@ -69,10 +78,11 @@ class TD3(OffPolicyAlgorithm):
         return (actions + self.noise_std * torch.randn_like(actions)).clamp(-bound, bound)
 
     def compute_target(self, batch: Batch) -> torch.Tensor:
-        target_actions = self.actor_target(batch.next_obs["policy"])
-        # ε ~ N(0, σ²)
-        noise = self.smoothing_std * torch.randn_like(target_actions)
-        next_actions = smoothed_target_action(target_actions, noise, self.smoothing_clip, self.actor.bound)
+        next_actions = self.actor_target(batch.next_obs["policy"])  # π'(s')
+        if self.target_policy_smoothing:
+            # ε ~ N(0, σ²)
+            noise = self.smoothing_std * torch.randn_like(next_actions)
+            next_actions = smoothed_target_action(next_actions, noise, self.smoothing_clip, self.actor.bound)
         next_q = self.critic_target(batch.next_obs[self.critic_group], next_actions)
         return td_target(batch.rewards, batch.bootstrap, batch.discount, next_q)
 

@@ -42,7 +42,7 @@ ALGORITHMS = ("ppo", *OFF_POLICY)
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "train",
-        help="train a policy with PPO (rsl_rl), SAC or TD3",
+        help="train a policy with PPO (rsl_rl), SAC, TD3 or DDPG",
         formatter_class=formatter(),
         description="Train a velocity-tracking policy. Checkpoints, logs (TensorBoard and metrics.csv) "
         "and the resolved config go to the run directory.",
@@ -50,13 +50,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("task", nargs="?", help="bundled task name (see `locomotion list`) or task .toml path")
     add_env_options(p, "parallel envs (default: 4096 on CUDA, 64 on CPU)")
     p.add_argument(
-        "--algo", choices=ALGORITHMS, help="ppo, sac or td3 (default: ppo; a resumed run keeps its own)"
+        "--algo", choices=ALGORITHMS, help="ppo, sac, td3 or ddpg (default: ppo; a resumed run keeps its own)"
     )
     budget = p.add_mutually_exclusive_group()
     budget.add_argument(
         "--iterations",
         type=positive,
-        help=f"PPO iterations (default: {DEFAULT_ITERATIONS}); for SAC and TD3, iterations of "
+        help=f"PPO iterations (default: {DEFAULT_ITERATIONS}); for SAC, TD3 and DDPG, iterations of "
         "algo.<algo>.steps_per_iteration env steps and their updates",
     )
     budget.add_argument("--minutes", type=positive_float, help="train for this much wall-clock time")

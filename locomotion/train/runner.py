@@ -1,4 +1,4 @@
-"""`train`: PPO through rsl_rl's OnPolicyRunner, or SAC and TD3 (`locomotion/algos/`), with atomic
+"""`train`: PPO through rsl_rl's OnPolicyRunner, or SAC, TD3 and DDPG (`locomotion/algos/`), with atomic
 checkpoints, safe resume, a time budget and a checkpoint on Ctrl-C or SIGTERM.
 
 A run directory holds:
@@ -62,7 +62,7 @@ class TrainRequest:
     iterations: int | None
     minutes: float | None
     resume: bool = False
-    algo: str = "ppo"  # ppo (rsl_rl), sac or td3
+    algo: str = "ppo"  # ppo (rsl_rl), sac, td3 or ddpg
     graph: bool = True  # replay each policy step from CUDA graphs (on CUDA); False: eager
     log_git_diff: bool = False  # rsl_rl's git/<repo>.diff of the code's repositories (PPO)
 

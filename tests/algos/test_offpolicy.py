@@ -195,6 +195,21 @@ def test_a_non_finite_loss_stops_the_run_before_it_saves(td3_env, tmp_path):
     assert not list(tmp_path.glob("model_*.pt"))
 
 
+def test_ddpg_trains_one_critic_and_its_checkpoint_plays(tmp_path):
+    request = TrainRequest(load_task("go1-flat", small("ddpg")), tmp_path, 8, "cpu", 0, 1, None, algo="ddpg")
+    checkpoint = load_checkpoint(train(request))
+    assert checkpoint["meta"]["algo"] == "ddpg" and checkpoint["updates"] == UPDATES_PER_ITERATION
+    assert not any(key.startswith("q.1.") for key in checkpoint["critic_state_dict"])  # one critic
+    env = LocomotionEnv(load_task("go1-flat"), 2, device="cpu")
+    actions = build_actor(checkpoint, env.obs, env.num_actions)(env.obs)
+    assert actions.shape == (2, 12) and actions.abs().max() <= 2.0
+
+
+def test_an_unknown_algorithm_is_named(td3_env, tmp_path):
+    with pytest.raises(UserInputError, match=r"Unknown algorithm 'dqn'. Valid algorithms are: \['ddpg'"):
+        OffPolicyRunner(td3_env, "dqn", tmp_path, None, {})
+
+
 def test_a_checkpoint_of_another_algorithm_does_not_resume(td3_env, tmp_path):
     runner = OffPolicyRunner(td3_env, "td3", tmp_path, None, checkpoint_meta(td3_env, "td3"))
     with pytest.raises(UserInputError, match="holds a 'sac' policy, not TD3"):

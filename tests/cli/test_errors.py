@@ -66,6 +66,11 @@ CASES = [
         "--device cuda was asked for, but no CUDA device is available",
     ),
     ("malformed CUDA device", ["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'"),
+    (
+        "unknown algorithm",
+        ["train", "go1-flat", "--algo", "dqn", "--device", "cpu"],
+        "argument --algo: invalid choice: 'dqn'",
+    ),
     ("resume without a run", ["train", "--resume", "no/such/run"], "not a run directory"),
     ("zero envs", ["train", "go1-flat", "--num-envs", "0"], "argument --num-envs: must be >= 1, got 0"),
     (
