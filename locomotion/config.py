@@ -43,6 +43,17 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class SafetyConfig:
+    """The safety filter on PD targets (`locomotion/sim/safety.py`), in training, eval and the export:
+    position and velocity limits by discrete-time control-barrier functions, h(x_{k+1}) ≥ (1 − α) h(x_k),
+    and the PD torque inside the effort limit. Off by default."""
+
+    enabled: bool = False
+    position_alpha: Annotated[float, DISCOUNT] = 0.2  # α of the position limits: 1 lets q* reach them
+    velocity_alpha: Annotated[float, DISCOUNT] = 0.5  # α of the velocity limits
+
+
+@dataclass(frozen=True)
 class CommandCurriculumConfig:
     """Widen the vx range by `step` whenever episodes track it better than `threshold` of the max."""
 
@@ -278,6 +289,7 @@ class TaskConfig:
     # otherwise learn that ending the episode is cheaper than paying the penalties.
     only_positive_rewards: bool = False
     sim: SimConfig = SimConfig()
+    safety: SafetyConfig = SafetyConfig()
     commands: CommandConfig = CommandConfig()
     randomization: RandomizationConfig = RandomizationConfig()
     terrain: TerrainConfig = TerrainConfig()

@@ -12,6 +12,7 @@ One policy step, as in training (`Controller.step`):
   1. obs = history frames stacked oldest first; a frame is each term's clip(scale · value, ±clip)
   2. a = policy.onnx(obs): the raw network output (an observation normalizer is inside the graph)
   3. q* = default_pos + action_scale · a, applied `action_delay` policy steps later
+     (with `safety.enabled`: q* projected onto the joints' safe targets, `safe_target`)
   4. `decimation` × mj_step with τ = clip(kp (q* − q) − kd q̇, ±effort_limit) (position actuators)
   5. last_action = a
 """
@@ -37,7 +38,7 @@ from typing import Any, NoReturn
 import mujoco
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: joints' position and velocity limits, the safety filter
 PD_LAW = "tau = clip(kp * (q_target - q) - kd * qdot, -effort_limit, effort_limit)"
 TARGET_LAW = "q_target = default_pos + scale * a"
 COMMAND_ORDER = ("vx", "vy", "yaw_rate")
@@ -63,6 +64,8 @@ class Joint:
     kp: float  # N·m/rad
     kd: float  # N·m·s/rad
     effort_limit: float  # N·m: |τ| is clipped here
+    position_range: tuple[float, float] | None  # rad: the MJCF joint's range; None: unlimited
+    velocity_limit: float | None  # rad/s, the descriptor's; None: none given
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,16 @@ class Control:
     integrator: str  # MuJoCo's: implicitfast
     policy_dt: float  # s: sim_dt · decimation
     action_delay: tuple[int, int]  # policy steps before q_target applies; training drew one per episode
+
+
+@dataclass(frozen=True)
+class Safety:
+    """The safety filter on q* (`safe_target`): position and velocity limits by discrete-time
+    control-barrier functions with rates α, and the PD torque inside the effort limit."""
+
+    enabled: bool
+    position_alpha: float  # α of the position limits' barrier, in (0, 1]
+    velocity_alpha: float  # α of the velocity limits' barrier, in (0, 1]
 
 
 @dataclass(frozen=True)
@@ -163,6 +176,7 @@ class PolicySpec:
     joints: tuple[Joint, ...]  # in action order
     actions: Actions
     control: Control
+    safety: Safety
     observations: Observations
     commands: Commands
     falls: Falls
@@ -228,6 +242,8 @@ def _decode(tp: Any, value: Any, path: str, where: str) -> Any:
         return value if isinstance(value, int) and not isinstance(value, bool) else fail("an integer")
     if tp is str:
         return value if isinstance(value, str) else fail("a string")
+    if tp is bool:
+        return value if isinstance(value, bool) else fail("true or false")
     raise TypeError(f"unsupported field type {tp!r}")  # a bug in the schema, not in the file
 
 
@@ -308,6 +324,43 @@ def rotate_inverse(quat: np.ndarray, vec: np.ndarray) -> np.ndarray:
     return out
 
 
+# --- the safety filter --------------------------------------------------------------------------
+
+Array = Any  # numpy arrays here; the env passes torch tensors [N, nj] to the same function
+
+
+def safe_target(
+    target: Array,
+    q: Array,
+    qd: Array,
+    previous: Array,
+    limits: tuple[Array, Array, Array, Array],
+    kp: Array,
+    kd: Array,
+    safety: Safety,
+    dt: float,
+) -> Array:
+    """The safe PD target nearest to q* `target`, per joint (the derivation: `locomotion/sim/safety.py`).
+
+    q, q̇: the joints' state; `previous`: the target applied last step (q itself after a reset);
+    `limits`: (q_lo, q_hi, v_max, τ_max), ±inf where a joint has none; kp, kd: the PD gains; dt: T,
+    the policy period. Every operation is elementwise and written once for numpy and torch alike.
+    """
+    q_low, q_high, v_max, tau_max = limits
+    alpha_q, alpha_v = safety.position_alpha, safety.velocity_alpha
+    error = q - previous  # e = q − q*_prev: a load holding the joint off its target
+    # V: q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max]
+    drift = (1 - alpha_v) * qd
+    safe = target.clip(q + dt * (drift - alpha_v * v_max), q + dt * (drift + alpha_v * v_max))
+    # P: q* ∈ [q + α_q (q_lo − q) − T q̇ − min(e, 0), q + α_q (q_hi − q) − T q̇ − max(e, 0)]
+    coast = q - dt * qd
+    safe = safe.clip(
+        coast + alpha_q * (q_low - q) - error.clip(max=0), coast + alpha_q * (q_high - q) - error.clip(min=0)
+    )
+    # E: q* ∈ q + [(kd q̇ − τ_max) / kp, (kd q̇ + τ_max) / kp]
+    return safe.clip(q + (kd * qd - tau_max) / kp, q + (kd * qd + tau_max) / kp)
+
+
 # --- the scene ----------------------------------------------------------------------------------
 
 
@@ -357,6 +410,14 @@ class Scene:
             [self._actuator(joint_id, f"{where}: joints[{i}]") for i, joint_id in enumerate(ids)]
         )
         self.default_pos = np.array([j.default_pos for j in spec.joints])
+        joints = spec.joints
+        self.kp, self.kd = np.array([j.kp for j in joints]), np.array([j.kd for j in joints])
+        self.limits = (  # (q_lo, q_hi, v_max, τ_max) of `safe_target`
+            np.array([-math.inf if j.position_range is None else j.position_range[0] for j in joints]),
+            np.array([math.inf if j.position_range is None else j.position_range[1] for j in joints]),
+            np.array([math.inf if j.velocity_limit is None else j.velocity_limit for j in joints]),
+            np.array([j.effort_limit for j in joints]),
+        )
         self._apply_control(spec, where)
 
     def _sensors(self, block: str, names: Sequence[str], where: str) -> np.ndarray:
@@ -477,6 +538,7 @@ class Controller:
         self._targets = deque(
             [self.scene.default_pos] * (self.action_delay + 1), maxlen=self.action_delay + 1
         )
+        self._applied: np.ndarray | None = None  # the last q* applied, for the safety filter
 
     def frame(self, data: mujoco.MjData, command: np.ndarray) -> np.ndarray:
         """This step's frame [Σ sizes]: each term's clip(scale · value, ±clip), in order."""
@@ -509,7 +571,16 @@ class Controller:
             action if spec.actions.clip is None else np.clip(action, -spec.actions.clip, spec.actions.clip)
         )
         self._targets.append(self.scene.default_pos + spec.actions.scale * applied)  # q*
-        data.ctrl[self.scene.actuators] = self._targets[0]
+        target = self._targets[0]
+        if spec.safety.enabled:
+            scene = self.scene
+            q, qd = data.qpos[scene.qpos_adr], data.qvel[scene.dof_adr]
+            previous = q if self._applied is None else self._applied
+            target = safe_target(
+                target, q, qd, previous, scene.limits, scene.kp, scene.kd, spec.safety, spec.control.policy_dt
+            )
+        self._applied = target
+        data.ctrl[self.scene.actuators] = target
         for _ in range(spec.control.decimation):
             mujoco.mj_step(self.scene.model, data)
         self.last_action = action

@@ -11,6 +11,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import mujoco
+import numpy as np
 
 from locomotion.config import TaskConfig, config_from_dict
 from locomotion.deploy import (
@@ -30,12 +31,14 @@ from locomotion.deploy import (
     ObsTerm,
     PolicySpec,
     Robot,
+    Safety,
     Start,
 )
 from locomotion.env.observations import OBSERVATIONS
 from locomotion.env.terminations import TERMINATIONS
 from locomotion.errors import UserInputError
 from locomotion.robot import load_robot
+from locomotion.sim.safety import joint_limits
 from locomotion.sim.scene import GROUND, Scene, build_scene
 
 if TYPE_CHECKING:
@@ -58,6 +61,7 @@ def policy_spec(task: TaskConfig, scene: Scene, sizes: Sequence[tuple[str, int]]
         raise UserInputError(f"Unknown policy type {algo!r} in checkpoint. Valid types are: {algos}")
     algo_cfg = getattr(task.algo, algo)
     table, model = scene.joints, scene.model
+    low, high, velocity, _ = joint_limits(scene)
     return PolicySpec(
         schema_version=SCHEMA_VERSION,
         task=task.name,
@@ -72,10 +76,16 @@ def policy_spec(task: TaskConfig, scene: Scene, sizes: Sequence[tuple[str, int]]
             feet=scene.robot.feet,
         ),
         joints=tuple(
-            Joint(name, float(q), float(kp), float(kd), float(effort))
-            for name, q, kp, kd, effort in zip(
-                table.names, table.default_pos, table.kp, table.kd, table.effort_limit, strict=True
+            Joint(
+                name,
+                float(table.default_pos[i]),
+                float(table.kp[i]),
+                float(table.kd[i]),
+                float(table.effort_limit[i]),
+                (float(low[i]), float(high[i])) if np.isfinite(low[i]) else None,
+                float(velocity[i]) if np.isfinite(velocity[i]) else None,
             )
+            for i, name in enumerate(table.names)
         ),
         actions=Actions(
             scale=float(scene.robot.action_scale),
@@ -91,6 +101,7 @@ def policy_spec(task: TaskConfig, scene: Scene, sizes: Sequence[tuple[str, int]]
             policy_dt=task.policy_dt,
             action_delay=task.sim.action_delay,
         ),
+        safety=Safety(task.safety.enabled, task.safety.position_alpha, task.safety.velocity_alpha),
         observations=Observations(
             terms=tuple(terms),
             history=group.history,

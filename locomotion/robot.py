@@ -71,6 +71,7 @@ class JointTable:
     kp: np.ndarray  # [nj]
     kd: np.ndarray  # [nj]
     effort_limit: np.ndarray  # [nj]
+    velocity_limit: np.ndarray  # [nj] rad/s, inf where the descriptor gives none
 
 
 def bundled_robots() -> dict[str, Path]:
@@ -106,6 +107,7 @@ def joint_table(robot: RobotDescriptor) -> JointTable:
         kp=np.array([g.kp for g in groups]),
         kd=np.array([g.kd for g in groups]),
         effort_limit=np.array([g.effort_limit for g in groups]),
+        velocity_limit=np.array([np.inf if g.velocity_limit is None else g.velocity_limit for g in groups]),
     )
 
 

@@ -13,6 +13,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import mujoco
+import numpy as np
 import pytest
 
 from locomotion import deploy
@@ -133,7 +135,7 @@ def _set(path: str, value: Any) -> Callable[[dict], None]:
 
 
 BAD_SPECS = [
-    ("wrong schema version", _set("schema_version", 2), "schema_version is 2; this runner reads 1"),
+    ("wrong schema version", _set("schema_version", 1), "schema_version is 1; this runner reads 2"),
     ("missing field", _set("control.decimation", KeyError), "missing field 'control.decimation'"),
     (
         "joint the MJCF lacks",
@@ -204,3 +206,36 @@ def test_the_all_row_weighs_errors_by_counted_steps():
     assert row["fall_rate"] == 0.5 and math.isclose(row["mean_episode_length_s"], 0.04)
     assert math.isclose(row["distance_m"], 0.5)
     assert math.isnan(deploy.Tracking((0, 0, 0)).summary(0.02)["lin_vel_error"])
+
+
+def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_export, tmp_path, monkeypatch):
+    spec = deploy.read_spec((go1_export / "policy.json").read_text())
+    assert spec.safety == deploy.Safety(enabled=False, position_alpha=0.2, velocity_alpha=0.5)  # the task's
+    hip, _, calf = spec.joints[:3]
+    assert hip.position_range == pytest.approx((-0.863, 0.863)) and hip.velocity_limit == 30.1
+    assert calf.effort_limit == 35.55 and calf.velocity_limit == 20.06
+    folder = tmp_path / "export"
+    shutil.copytree(go1_export, folder)
+    raw = json.loads((folder / "policy.json").read_text())
+    raw["safety"] = {"enabled": True, "position_alpha": 0.3, "velocity_alpha": 0.4}
+    (folder / "policy.json").write_text(json.dumps(raw))
+    calls = []
+    original = deploy.safe_target
+
+    def recorded(target, q, qd, previous, limits, kp, kd, safety, dt):
+        calls.append((q.copy(), previous.copy(), safety, dt, limits[2]))
+        return original(target, q, qd, previous, limits, kp, kd, safety, dt)
+
+    monkeypatch.setattr(deploy, "safe_target", recorded)
+    controller = deploy.load_export(folder)
+    data = mujoco.MjData(controller.scene.model)
+    controller.start(data)
+    applied = []
+    for _ in range(5):
+        controller.step(data, np.array([0.5, 0.0, 0.0]))
+        applied.append(data.ctrl[controller.scene.actuators].copy())
+    assert len(calls) == 5 and calls[0][2] == deploy.Safety(True, 0.3, 0.4) and calls[0][3] == 0.02
+    np.testing.assert_array_equal(calls[0][1], calls[0][0])  # after a reset, q*_prev = q: e = 0
+    for (_, previous, *_), last in zip(calls[1:], applied, strict=False):
+        np.testing.assert_array_equal(previous, last)  # then the target it applied last step
+    np.testing.assert_array_equal(calls[0][4], [30.1, 30.1, 20.06] * 4)

@@ -18,6 +18,7 @@ from locomotion.robot import load_robot
 from locomotion.rotations import yaw
 from locomotion.sim.batched import BatchedSim
 from locomotion.sim.pd import JointTargets
+from locomotion.sim.safety import SafetyFilter
 from locomotion.sim.scene import build_scene
 from locomotion.terrain.curriculum import TerrainCurriculum
 from locomotion.terrain.grid import generate
@@ -72,6 +73,8 @@ class LocomotionEnv:
             *cfg.sim.action_delay,
             generator=self.generator,
         )
+        # the PD targets' safety filter ([safety]), or None when it is off
+        self.safety = SafetyFilter(cfg.safety, self.sim, self.step_dt) if cfg.safety.enabled else None
         self.actions = torch.zeros(num_envs, num_joints, device=self.device)
         self.last_actions = torch.zeros_like(self.actions)
         self.terminated = torch.zeros(num_envs, dtype=torch.bool, device=self.device)
@@ -139,12 +142,14 @@ class LocomotionEnv:
     def step(self, actions: torch.Tensor) -> StepResult:
         """Advance every env by one policy step.
 
-        Order: actions → decimated PD physics → faults → terminations → rewards → resets
-        (with randomization) → commands and pushes → observations.
+        Order: actions → PD targets (through the safety filter, when on) → decimated PD physics →
+        faults → terminations → rewards → resets (with randomization) → commands and pushes →
+        observations.
         """
         self.last_actions.copy_(self.actions)
         self.actions.copy_(actions)
-        self.sim.ctrl.copy_(self.targets(self.actions))
+        targets = self.targets(self.actions)
+        self.sim.ctrl.copy_(targets if self.safety is None else self.safety(targets))
         self.sim.step()
         self.episode_length += 1
 
@@ -168,8 +173,11 @@ class LocomotionEnv:
     def read_log(self) -> dict[str, float]:
         """The namespaced scalars to log, copied to the host: `Episode_Reward/<term>` (per second) and
         `Episode_Termination/<term>` (share of episodes), means over the episodes that ended since
-        the last call; `Perf/nan_resets` (faulted worlds reset so far); `Curriculum/*`."""
+        the last call; `Perf/nan_resets` (faulted worlds reset so far); `Curriculum/*`; `Safety/*`
+        (the safety filter's interventions since the last call, when it is on)."""
         state = {"Perf/nan_resets": self.nan_resets.float()}
+        if self.safety is not None:
+            state |= self.safety.log()
         if self.terrain_curriculum is not None:
             state |= self.terrain_curriculum.log()
         values = torch.stack(list(state.values())).tolist()  # one copy to the host
@@ -192,6 +200,8 @@ class LocomotionEnv:
         self.sim.reset(mask, qpos, qvel)
         self.state.reset(mask)
         self.targets.reset(mask)
+        if self.safety is not None:
+            self.safety.reset(mask)
         self.actions.masked_fill_(mask[:, None], 0.0)
         self.last_actions.masked_fill_(mask[:, None], 0.0)
         self.episode_length.masked_fill_(mask, 0)

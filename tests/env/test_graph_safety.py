@@ -1,6 +1,6 @@
 """The env step replayed as a CUDA graph replays it (emulated on the CPU, see tests/graph_replay.py)
-follows eager stepping exactly: through resets, falls, pushes, command resamples, action delays and
-both curricula; and it never syncs the host."""
+follows eager stepping exactly: through resets, falls, pushes, command resamples, action delays,
+both curricula and the safety filter; and it never syncs the host."""
 
 from __future__ import annotations
 
@@ -20,8 +20,10 @@ STEPS = 60
 
 
 def busy(task_name: str):
-    """The task with everything that happens now and then made to happen within a few steps."""
-    task = load_task(task_name)
+    """The task with everything that happens now and then made to happen within a few steps
+    (`go1-flat+safety`: go1-flat with the safety filter on)."""
+    name, _, safety = task_name.partition("+")
+    task = load_task(name, ("safety.enabled=true",) if safety else ())
     commands = dataclasses.replace(
         task.commands,
         resample_s=(0.1, 0.3),
@@ -51,7 +53,9 @@ def outputs(env: LocomotionEnv, result) -> dict[str, torch.Tensor]:
 
 # the quad's task file reads its feet from foot geoms inside the calves (tests/robots/quad)
 @pytest.mark.parametrize(
-    "task_name", ["go1-flat", "g1-flat", "go1-rough", str(QUAD_TASK)], ids=lambda name: Path(name).stem
+    "task_name",
+    ["go1-flat", "g1-flat", "go1-rough", str(QUAD_TASK), "go1-flat+safety"],
+    ids=lambda name: Path(name).stem,
 )
 def test_replayed_step_follows_eager_stepping_exactly(task_name):
     task = busy(task_name)

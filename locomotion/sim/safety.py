@@ -1,0 +1,114 @@
+"""A safety filter on PD targets: the least change of q* that keeps each joint inside its position
+and velocity limits (discrete-time control-barrier functions) and its PD torque inside the effort
+limit. The equations run in `locomotion.deploy.safe_target`, written once for numpy and torch, so
+that the env (training, eval, play) and the export's plain-MuJoCo runner filter alike.
+
+Per joint, with T the policy period, q, q̇ the joint's state at a policy step k, q*_prev the target
+applied at step k − 1 (q itself after a reset) and e = q − q*_prev its tracking error:
+
+  Model of one step:  q_{k+1} = q* + T q̇ + d,  q̇_{k+1} = (q* − q) / T.
+    The joint reaches its target, carried on by its present velocity; d is the part of the present
+    error that pushes toward the limit considered (d = max(e, 0) for q_hi, min(e, 0) for q_lo): a
+    load that holds the joint beyond its target, which the PD is not overcoming, is assumed to stay.
+
+  Barrier:  h(x) ≥ 0 is safe, and each step keeps h(x_{k+1}) ≥ (1 − α) h(x_k) with α in (0, 1],
+    so h can shrink by at most the fraction α per step and never crosses zero.
+
+  P, positions:  h = q_hi − q and h = q − q_lo, with α = α_q:
+    q* ≤ q + α_q (q_hi − q) − T q̇ − max(e, 0),   q* ≥ q + α_q (q_lo − q) − T q̇ − min(e, 0).
+  V, velocities:  h = v_max − q̇ and h = v_max + q̇, with α = α_v:
+    q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max].
+  E, effort:  |kp (q* − q) − kd q̇| ≤ τ_max, the PD torque at the step's start:
+    q* ∈ q + [(kd q̇ − τ_max) / kp, (kd q̇ + τ_max) / kp].
+
+Projection. Every constraint is an interval of q* for one joint, so the least-squares projection
+argmin ‖q*_safe − q*‖² onto P ∩ V ∩ E splits into one clip per joint, onto the interval's
+intersection. It is computed as clip(clip(clip(q*, V), P), E): clipping into one interval and then
+into another equals clipping into their intersection whenever that is not empty. A target already
+inside all three is returned unchanged.
+
+When the intersection is empty (a joint too fast, or too loaded, to be stopped inside its limits
+at the torque the motor has), the later clip wins: E over P over V. The effort limit is a fact the
+motor enforces anyway, and its end nearest the other intervals is the strongest braking it can
+give; position limits (end stops) outrank velocity limits (a rating). P alone is empty only when
+|e| > α_q (q_hi − q_lo); its clip then gives its upper end.
+
+A joint without position or velocity limits gets ±inf there, so that constraint is void. The model
+is coarse (a soft PD lags its target and overshoots it), which the velocity and load terms absorb:
+under uniform random actions of ±20 on go1 no joint leaves its range (tests/sim/test_safety.py),
+where without the filter joints pass their limits by up to 1 rad (MuJoCo's limits are soft).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from locomotion.config import SafetyConfig
+from locomotion.deploy import Safety, safe_target
+from locomotion.errors import UserInputError
+from locomotion.sim.batched import BatchedSim
+from locomotion.sim.scene import Scene
+
+
+def joint_limits(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(q_lo, q_hi, v_max, τ_max) [nj] of the actuated joints: the MJCF's ranges (±inf where a joint
+    is not limited), the descriptor's velocity limits (inf where none) and effort limits."""
+    model = scene.model
+    ids = [model.joint(name).id for name in scene.joints.names]
+    limited = model.jnt_limited[ids].astype(bool)
+    low = np.where(limited, model.jnt_range[ids, 0], -np.inf)
+    high = np.where(limited, model.jnt_range[ids, 1], np.inf)
+    return low, high, scene.joints.velocity_limit, scene.joints.effort_limit
+
+
+class SafetyFilter:
+    """`safe_target` on every env's PD targets [N, nj], reading the joints' state and the per-world
+    PD gains (randomized) from the simulator, with its interventions summed on the device.
+
+    Graph-safe: the targets it applied are kept in place, and nothing is read back until `log()`.
+    """
+
+    def __init__(self, cfg: SafetyConfig, sim: BatchedSim, policy_dt: float):
+        scene = sim.scene
+        if not (scene.joints.kp > 0).all():
+            raise UserInputError(f"safety.enabled needs kp > 0 on every joint; {scene.robot.name} has kp 0")
+        self._sim, self._dt = sim, policy_dt
+        self._spec = Safety(cfg.enabled, cfg.position_alpha, cfg.velocity_alpha)
+        device = sim.device
+        self._qpos_adr = torch.as_tensor(scene.joint_qpos_adr, device=device)
+        self._dof_adr = torch.as_tensor(scene.joint_dof_adr, device=device)
+        low, high, velocity, effort = (
+            torch.as_tensor(x, dtype=torch.float32, device=device) for x in joint_limits(scene)
+        )
+        self._limits = (low, high, velocity, effort)
+        self.applied = self._joint_pos().clone()  # q*_prev [N, nj]
+        self._sums = torch.zeros(2, device=device)  # Σ over steps of the share changed, mean |Δq*|
+        self._steps = torch.zeros((), device=device)
+
+    def _joint_pos(self) -> torch.Tensor:
+        return self._sim.qpos[:, self._qpos_adr]
+
+    def __call__(self, targets: torch.Tensor) -> torch.Tensor:
+        """The safe targets [N, nj] nearest to `targets` [N, nj]."""
+        sim = self._sim
+        kp, kd = sim.actuator_gainprm[..., 0], -sim.actuator_biasprm[..., 2]  # τ = kp q* − kp q − kd q̇
+        q, qd = self._joint_pos(), sim.qvel[:, self._dof_adr]
+        safe = safe_target(targets, q, qd, self.applied, self._limits, kp, kd, self._spec, self._dt)
+        self.applied.copy_(safe)
+        change = (safe - targets).abs()
+        self._sums += torch.stack([(change > 0).float().mean(), change.mean()])
+        self._steps += 1
+        return safe
+
+    def reset(self, mask: torch.Tensor) -> None:
+        """After the envs of `mask` [N] were reset: their error e starts at 0."""
+        self.applied.copy_(torch.where(mask[:, None], self._joint_pos(), self.applied))
+
+    def log(self) -> dict[str, torch.Tensor]:
+        """Since the last call, 0-d on the device: `Safety/intervention_rate`, the share of joint
+        targets the filter changed, and `Safety/mean_correction`, the mean |q*_safe − q*| (rad)."""
+        rate, correction = self._sums / self._steps.clamp(min=1)
+        self._sums.zero_()
+        self._steps.zero_()
+        return {"Safety/intervention_rate": rate, "Safety/mean_correction": correction}

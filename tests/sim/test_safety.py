@@ -1,0 +1,106 @@
+"""The safety filter on PD targets: its equations against hand-computed values, a safe target is never
+changed, and under uniform random actions in the real simulator no joint leaves its range."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from locomotion.config import load_task
+from locomotion.deploy import Safety, safe_target
+from locomotion.env.env import LocomotionEnv
+from locomotion.errors import UserInputError
+
+T = 0.02  # policy period, s
+SAFETY = Safety(enabled=True, position_alpha=0.5, velocity_alpha=0.5)
+# one joint's limits: q in [−1, 1] rad, |q̇| <= 10 rad/s, |τ| <= 10 N·m; kp = 20, kd = 1
+LIMITS = (np.array([-1.0]), np.array([1.0]), np.array([10.0]), np.array([10.0]))
+KP, KD = np.array([20.0]), np.array([1.0])
+
+
+def _safe(target: float, q: float, qd: float, previous: float | None = None, safety=SAFETY) -> float:
+    previous = q if previous is None else previous
+    args = (np.array([target]), np.array([q]), np.array([qd]), np.array([previous]))
+    return float(safe_target(*args, LIMITS, KP, KD, safety, T)[0])
+
+
+def test_each_constraint_by_hand():
+    # at rest at q = 0.8: P's top is q + α(q_hi − q) = 0.8 + 0.5 · 0.2 = 0.9
+    assert _safe(2.0, 0.8, 0.0) == pytest.approx(0.9)
+    # moving up at 2 rad/s: − T q̇ = −0.04, so 0.86
+    assert _safe(2.0, 0.8, 2.0) == pytest.approx(0.86)
+    # held 0.05 above its last target by a load: − max(e, 0) = −0.05, so 0.85 (the bottom gains nothing)
+    assert _safe(2.0, 0.8, 0.0, previous=0.75) == pytest.approx(0.85)
+    # pushed 0.05 below it near the bottom: P's bottom −0.8 + 0.5 (−0.2) − min(e, 0) = −0.85
+    assert _safe(-2.0, -0.8, 0.0, previous=-0.75) == pytest.approx(-0.85)
+    # V at rest at q = 0: q* − q <= T α v_max = 0.02 · 0.5 · 10 = 0.1 (P allows 0.5, E 0.5)
+    assert _safe(0.3, 0.0, 0.0) == pytest.approx(0.1)
+    # V moving down at −8 rad/s: q + T((1 − α) q̇ − α v_max) = 0.02 (−4 − 5) = −0.18 at the least
+    assert _safe(-0.5, 0.0, -8.0) == pytest.approx(-0.18)
+    # E, without a velocity limit and with α_q = 1 (P: q* in [−1, 1] − T q̇): at q̇ = 4 the torque
+    # kp (q* − q) − kd q̇ stays in ±10 for q* in [(4 − 10)/20, (4 + 10)/20] = [−0.3, 0.7]
+    no_velocity_limit = (LIMITS[0], LIMITS[1], np.array([np.inf]), LIMITS[3])
+    args = (np.array([0.0]), np.array([4.0]), np.array([0.0]))
+    loose = Safety(True, 1.0, 0.5)
+    for target, expected in ((0.8, 0.7), (0.5, 0.5), (-0.9, -0.3)):
+        safe = safe_target(np.array([target]), *args, no_velocity_limit, KP, KD, loose, T)
+        assert float(safe[0]) == pytest.approx(expected), target
+
+
+def test_when_the_intervals_do_not_meet_the_effort_limit_wins():
+    # q = 0.9 rushing up at 30 rad/s (V asks q* >= 0.9 + 0.02 (15 − 5) = 1.1, P asks <= 0.95 − 0.6
+    # = 0.35); E = 0.9 + [(30 − 10)/20, (30 + 10)/20] = [1.9, 2.9]: full braking is beyond reach, and
+    # the target E allows nearest to P is its bottom, 1.9: the most braking torque the motor has
+    assert _safe(0.0, 0.9, 30.0) == pytest.approx(1.9)
+
+
+def test_a_safe_target_is_never_changed_and_numpy_and_torch_agree():
+    rng = np.random.default_rng(0)
+    n = 10_000
+    q = rng.uniform(-1.2, 1.2, n)
+    state = (q, rng.uniform(-15, 15, n), q + rng.uniform(-0.2, 0.2, n))
+    limits = tuple(np.full(n, x[0]) for x in LIMITS)
+    target = rng.uniform(-3, 3, n)
+    safe = safe_target(target, *state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T)
+    assert not np.array_equal(safe, target)  # it did change unsafe targets
+    again = safe_target(safe, *state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T)
+    np.testing.assert_array_equal(again, safe)  # a safe target comes back unchanged, bit for bit
+    inside = safe == target  # the random targets that were safe already
+    assert inside.sum() > 100
+    tensors = [torch.as_tensor(x) for x in (target, *state)]
+    torch_safe = safe_target(*tensors, tuple(map(torch.as_tensor, limits)), 20.0, 1.0, SAFETY, T)
+    np.testing.assert_allclose(torch_safe.numpy(), safe, rtol=0, atol=1e-12)
+
+
+def _random_walk(safety: bool, steps: int = 300, num_envs: int = 6):
+    """go1-flat under uniform random actions in ±20 (targets ±5 rad about the default pose)."""
+    task = load_task("go1-flat", (f"safety.enabled={str(safety).lower()}",))
+    env = LocomotionEnv(task, num_envs, device="cpu", seed=1)
+    low, high = env.state.joint_limits.T
+    generator = torch.Generator().manual_seed(0)
+    worst = 0.0  # rad beyond a limit
+    for _ in range(steps):
+        env.step(20 * (2 * torch.rand(num_envs, env.num_actions, generator=generator) - 1))
+        q = env.state.joint_pos
+        worst = max(worst, float(((low - q).clamp(min=0) + (q - high).clamp(min=0)).max()))
+    return worst, env.read_log()
+
+
+def test_under_random_actions_no_joint_leaves_its_range():
+    worst, log = _random_walk(safety=True)
+    assert worst == 0.0
+    assert 0.5 < log["Safety/intervention_rate"] <= 1 and log["Safety/mean_correction"] > 0.5
+    unfiltered, log = _random_walk(safety=False, steps=100)
+    assert unfiltered > 0.1 and not any(key.startswith("Safety/") for key in log)  # the test can fail
+
+
+def test_bad_settings_are_one_line():
+    with pytest.raises(UserInputError, match=r"^safety.position_alpha must be in \(0, 1\], got 0.0$"):
+        load_task("go1-flat", ("safety.position_alpha=0",))
+    with pytest.raises(UserInputError, match=r"^safety.velocity_alpha must be in \(0, 1\], got 1.5$"):
+        load_task("go1-flat", ("safety.velocity_alpha=1.5",))
+    task = load_task("go1-flat", ("safety.enabled=true",))
+    assert dataclasses.replace(task.safety, enabled=False) == load_task("go1-flat").safety  # off by default
