@@ -1,0 +1,80 @@
+"""Stable-Baselines3's `VecEnv` over our envs (the `sb3` extra):
+
+    from stable_baselines3 import PPO
+    from locomotion.gym import make_vec
+    from locomotion.gym.sb3 import Sb3VecEnv
+
+    PPO("MlpPolicy", Sb3VecEnv(make_vec("go1-flat", num_envs=64, device="cpu"))).learn(100_000)
+
+SB3 steps with numpy arrays and one dict of infos per env; dones = terminated | truncated. SB3
+needs finite action bounds, and clips its actions to them: ±`action_bound` (default 5, targets
+within ±1.25 rad of the default pose at go1's action scale of 0.25). For a
+truncated env, infos[i]["TimeLimit.truncated"] is True and infos[i]["terminal_observation"] holds
+the observation the step started from (the env resets within the step and keeps no final one), so
+SB3 bootstraps a timeout from it, as rsl_rl does; a fall does not bootstrap.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from locomotion.gym import LocomotionVectorEnv
+
+try:
+    from stable_baselines3.common.vec_env import VecEnv
+except ImportError as e:  # the optional extra
+    raise ImportError("locomotion.gym.sb3 needs stable-baselines3: pip install 'locomotion[sb3]'") from e
+
+
+class Sb3VecEnv(VecEnv):
+    """SB3's VecEnv over a `LocomotionVectorEnv` (any `arrays`; SB3 gets numpy)."""
+
+    render_mode = None
+
+    def __init__(self, venv: LocomotionVectorEnv, action_bound: float = 5.0):
+        self.venv = venv
+        actions = gym.spaces.Box(-action_bound, action_bound, venv.single_action_space.shape, np.float32)
+        super().__init__(venv.num_envs, venv.single_observation_space, actions)
+        self._actions: np.ndarray | None = None
+        self._obs = np.zeros(0)  # what the next step starts from
+
+    def reset(self) -> np.ndarray:
+        obs, _ = self.venv.reset(seed=self._seeds[0])  # one generator for every env: the first seed
+        self._reset_seeds()
+        self._obs = _numpy(obs)
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        obs, reward, terminated, truncated = (_numpy(x) for x in self.venv.step(self._actions)[:4])
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(truncated):
+            infos[i] = {"TimeLimit.truncated": True, "terminal_observation": self._obs[i]}
+        self._obs = obs
+        return obs, reward, terminated | truncated, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any
+    ) -> list:
+        raise NotImplementedError("the envs are one batched simulator: there is no per-env method")
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(list(self._get_indices(indices)))
+
+
+def _numpy(x: Any) -> np.ndarray:
+    return x.cpu().numpy() if hasattr(x, "cpu") else np.asarray(x)

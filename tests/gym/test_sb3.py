@@ -1,0 +1,44 @@
+"""The Stable-Baselines3 adapter: a few hundred steps of SB3's PPO on the CPU, and timeouts handed
+to SB3 as truncations with an observation to bootstrap from."""
+
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3 import PPO
+
+from locomotion.gym import make_vec
+from locomotion.gym.sb3 import Sb3VecEnv
+
+
+def test_sb3_ppo_trains_through_the_adapter():
+    env = Sb3VecEnv(make_vec("go1-flat", 8, device="cpu", arrays="numpy"))
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=32,
+        batch_size=128,
+        n_epochs=1,
+        policy_kwargs={"net_arch": [32, 32]},
+        device="cpu",
+        seed=0,
+    )
+    model.learn(total_timesteps=512)  # 2 rollouts of 32 steps of 8 envs, and their updates
+    assert model.num_timesteps == 512
+    actions, _ = model.predict(env.reset(), deterministic=True)
+    assert actions.shape == (8, 12) and np.isfinite(actions).all()
+
+
+def test_a_timeout_is_a_truncation_with_the_observation_to_bootstrap_from():
+    env = Sb3VecEnv(make_vec("go1-flat", 2, device="cpu", overrides=("episode_length_s=0.1",)))
+    env.seed(5)
+    obs = env.reset()
+    zeros = np.zeros((2, 12), dtype=np.float32)
+    for _ in range(4):
+        obs, _, dones, infos = env.step(zeros)
+        assert not dones.any() and infos == [{}, {}]
+    last = obs
+    obs, _, dones, infos = env.step(zeros)
+    assert dones.all() and all(info["TimeLimit.truncated"] for info in infos)
+    for i, info in enumerate(infos):
+        np.testing.assert_array_equal(info["terminal_observation"], last[i])
+    assert not np.array_equal(obs, last)

@@ -1,0 +1,87 @@
+"""`locomotion.gym.make_vec`: Gymnasium's checks where they apply to a vector env, torch and numpy
+I/O, terminations kept apart from truncations, same-step autoreset, and the observations of
+`LocomotionEnv` for the same seed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import data_equivalence
+from gymnasium.utils.passive_env_checker import check_obs, check_space, data_shares_objects
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from locomotion.config import load_task
+from locomotion.env.env import LocomotionEnv
+from locomotion.errors import UserInputError
+from locomotion.gym import make_vec
+
+NUM_ENVS = 4
+
+
+@pytest.fixture(scope="module")
+def numpy_envs():
+    return make_vec("go1-flat", NUM_ENVS, device="cpu", arrays="numpy")
+
+
+def test_gymnasium_checks_of_spaces_seeding_and_returned_data(numpy_envs):
+    envs = numpy_envs
+    assert envs.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
+    for space, single, kind in (
+        (envs.observation_space, envs.single_observation_space, "observation"),
+        (envs.action_space, envs.single_action_space, "action"),
+    ):
+        check_space(single, kind, lambda box: None)  # a Box of finite shape and a numpy dtype
+        assert space == batch_space(single, NUM_ENVS)
+    obs, info = envs.reset(seed=7)
+    check_obs(obs, envs.observation_space, "reset")
+    assert set(info) == {"critic"} and info["critic"].shape[0] == NUM_ENVS
+    actions = envs.action_space.sample()
+    step = envs.step(actions)
+    check_obs(step[0], envs.observation_space, "step")
+    reward, terminated, truncated = step[1:4]
+    assert reward.dtype == np.float32 and reward.shape == (NUM_ENVS,)
+    assert terminated.dtype == truncated.dtype == np.bool_ and not truncated.any()
+    assert not data_shares_objects((obs, info), (step[0], step[4]))  # fresh data every call
+    again = envs.reset(seed=7)  # a seeded reset is deterministic, and so is the step after it
+    assert data_equivalence(again, (obs, info), exact=True)
+    assert data_equivalence(envs.step(actions), step, exact=True)
+
+
+def test_observations_equal_the_envs_for_the_same_seed():
+    envs = make_vec("go1-flat", NUM_ENVS, device="cpu", seed=3)
+    reference = LocomotionEnv(load_task("go1-flat"), NUM_ENVS, device="cpu", seed=3)
+    obs, info = envs.reset()
+    expected = reference.reset()
+    torch.testing.assert_close(obs, expected["policy"], rtol=0, atol=0)
+    torch.testing.assert_close(info["critic"], expected["critic"], rtol=0, atol=0)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        actions = torch.randn(NUM_ENVS, reference.num_actions, generator=generator)
+        obs, reward, terminated, truncated, info = envs.step(actions)
+        result = reference.step(actions)
+        torch.testing.assert_close(obs, result.obs["policy"], rtol=0, atol=0)
+        torch.testing.assert_close(reward, result.reward, rtol=0, atol=0)
+        assert torch.equal(terminated, result.terminated) and torch.equal(truncated, result.truncated)
+
+
+def test_a_time_limit_truncates_without_terminating_and_resets_in_the_same_step():
+    envs = make_vec("go1-flat", 2, device="cpu", overrides=("episode_length_s=0.1",))  # 5 steps
+    envs.reset(seed=0)
+    zeros = torch.zeros(2, envs.single_action_space.shape[0])
+    for _ in range(4):
+        assert not envs.step(zeros)[3].any()
+    obs, _, terminated, truncated, _ = envs.step(zeros)
+    assert truncated.all() and not terminated.any()
+    assert (envs.env.episode_length == 0).all()  # the observation is the next episode's first
+    torch.testing.assert_close(obs, envs.env.obs["policy"])
+
+
+def test_bad_input_is_named():
+    with pytest.raises(UserInputError, match=r"^Unknown task 'go1-flatt'. Did you mean 'go1-flat'\?"):
+        make_vec("go1-flatt", 2, device="cpu")
+    with pytest.raises(
+        UserInputError, match=r"^Unknown arrays 'jax'. Valid arrays are: \['torch', 'numpy'\]"
+    ):
+        make_vec("go1-flat", 2, device="cpu", arrays="jax")
