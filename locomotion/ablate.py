@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from locomotion.config import load_task
+from locomotion.config import TaskConfig, load_task
 from locomotion.env.managers import check_terms
 from locomotion.errors import UserInputError
 from locomotion.evaluate import eval_env, evaluate, save_terrain_matrix, terrain_matrix
@@ -30,7 +30,7 @@ DONE = "done.json"
 
 @dataclass(frozen=True)
 class Ablation:
-    task: str
+    task_name: str
     key: str
     values: tuple[str, ...]
     seeds: int
@@ -39,9 +39,15 @@ class Ablation:
     out: Path
     device: str
     num_envs: int
+    overrides: tuple[str, ...] = ()  # `--set key=value` for every variant
+    algo: str = "ppo"  # ppo, sac, td3 or ddpg
 
     def label(self, value: str) -> str:
         return f"{self.key}={value}"
+
+    def task(self, value: str) -> TaskConfig:
+        """The task of the variant `value`: the overrides, then the varied key."""
+        return load_task(self.task_name, (*self.overrides, self.label(value)))
 
     def run_dir(self, value: str, seed: int) -> Path:
         return self.out / "runs" / self.label(value).replace("/", "_") / f"seed_{seed}"
@@ -68,7 +74,7 @@ def parse_vary(text: str) -> tuple[str, tuple[str, ...]]:
 def run_ablation(ablation: Ablation) -> Path:
     """Train and evaluate what is not done yet, then write the report; returns report.md."""
     for value in ablation.values:  # a bad key or value fails before any training
-        check_terms(load_task(ablation.task, (ablation.label(value),)))
+        check_terms(ablation.task(value))
     for value in ablation.values:
         for seed in range(ablation.seeds):
             run_dir = ablation.run_dir(value, seed)
@@ -81,10 +87,17 @@ def run_ablation(ablation: Ablation) -> Path:
 
 
 def _train_and_evaluate(ablation: Ablation, value: str, seed: int, run_dir: Path) -> None:
-    task = load_task(ablation.task, (ablation.label(value),))
+    task = ablation.task(value)
     print(f"[ablate] {ablation.label(value)} seed {seed} -> {run_dir}")
     request = TrainRequest(
-        task, run_dir, ablation.num_envs, ablation.device, seed, ablation.iterations, ablation.minutes
+        task,
+        run_dir,
+        ablation.num_envs,
+        ablation.device,
+        seed,
+        ablation.iterations,
+        ablation.minutes,
+        algo=ablation.algo,
     )
     checkpoint = train(request)
     assert checkpoint is not None  # one process: it is rank 0
@@ -143,16 +156,29 @@ def write_report(ablation: Ablation) -> Path:
         f"{ablation.minutes} min" if ablation.minutes is not None else f"{ablation.iterations} iterations"
     )
     lines = [
-        f"# Ablation of `{ablation.key}` on {ablation.task}",
+        f"# Ablation of `{ablation.key}` on {ablation.task_name}",
         "",
         f"Values {', '.join(f'`{v}`' for v in ablation.values)}; {ablation.seeds} seed(s) each; "
-        f"{budget} of training per run with {ablation.num_envs} envs on {ablation.device}.",
+        f"{budget} of {ablation.algo.upper()} training per run with {ablation.num_envs} envs on "
+        f"{ablation.device}"
+        + (f", with {', '.join(f'`{o}`' for o in ablation.overrides)}" if ablation.overrides else "")
+        + ".",
+        "",
+        "Learning speed is the mean return over all iterations (the area under the learning curve); "
+        "the intervention rate is the share of joint targets the safety filter changed, over training.",
         "",
     ]
     for title, name in figures:
         lines += [f"## {title[0].upper() + title[1:]}", "", f"![{title}]({name})", ""]
     metric_names = list(next(iter(done.values()))[0]["summary"])
-    header = ["variant", "final mean return", "final terrain level", *metric_names]
+    header = [
+        "variant",
+        "final mean return",
+        "learning speed",
+        "final terrain level",
+        "intervention rate",
+        *metric_names,
+    ]
     lines += [
         "## Final table (mean ± std over seeds)",
         "",
@@ -160,12 +186,15 @@ def write_report(ablation: Ablation) -> Path:
         "|" + " --- |" * len(header),
     ]
     for value, ms in metrics.items():
-        final_return = [m["Train/mean_reward"][-1][2] for m in ms if "Train/mean_reward" in m]
+        returns = [[v for *_, v in m["Train/mean_reward"]] for m in ms if "Train/mean_reward" in m]
+        final_return = [r[-1] for r in returns]
+        speed = [float(np.mean(r)) for r in returns]
         levels = [m["Curriculum/mean_level"][-1][2] for m in ms if "Curriculum/mean_level" in m]
+        rate = "Safety/intervention_rate"
+        interventions = [float(np.mean([v for *_, v in m[rate]])) for m in ms if rate in m]
         cells = [
             f"`{ablation.label(value)}`",
-            _mean_std(final_return) if final_return else "-",
-            _mean_std(levels) if levels else "-",
+            *(_mean_std(x) if x else "-" for x in (final_return, speed, levels, interventions)),
         ]
         cells += [_mean_std([d["summary"][m] for d in done[value]]) for m in metric_names]
         lines.append("| " + " | ".join(cells) + " |")

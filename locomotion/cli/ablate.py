@@ -7,8 +7,10 @@ import sys
 from pathlib import Path
 
 from locomotion.ablate import Ablation, parse_vary, run_ablation
+from locomotion.algos import ALGORITHMS
 from locomotion.cli.common import (
     add_env_options,
+    add_overrides,
     check_output_dir,
     device_and_envs,
     formatter,
@@ -33,13 +35,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("task", help="bundled task name or task .toml path")
     p.add_argument("--vary", required=True, metavar="KEY=V1,V2", help="the config key and its values")
     p.add_argument("--seeds", type=positive, default=1, help="seeds per variant")
+    p.add_argument("--algo", choices=("ppo", *ALGORITHMS), default="ppo", help="the algorithm of every run")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument(
-        "--iterations", type=positive, help=f"PPO iterations per run (default: {DEFAULT_ITERATIONS})"
+        "--iterations", type=positive, help=f"training iterations per run (default: {DEFAULT_ITERATIONS})"
     )
     budget.add_argument("--minutes", type=positive_float, help="training time per run")
     p.add_argument("--out", type=Path, help="report folder (default: ablations/<task>/<key>)")
     add_env_options(p, "envs per run (default: 4096 on CUDA, 64 on CPU)")
+    add_overrides(p)  # every variant's, before the varied key
     p.set_defaults(func=run)
 
 
@@ -50,7 +54,7 @@ def run(args: argparse.Namespace) -> None:
     out = args.out or Path("ablations") / task.name / key
     check_output_dir(out)
     ablation = Ablation(
-        task=args.task,
+        task_name=args.task,
         key=key,
         values=values,
         seeds=args.seeds,
@@ -59,6 +63,8 @@ def run(args: argparse.Namespace) -> None:
         out=out,
         device=device,
         num_envs=num_envs,
+        overrides=tuple(args.overrides),
+        algo=args.algo,
     )
     try:
         report = run_ablation(ablation)

@@ -239,7 +239,17 @@ def test_help_shows_every_flag_with_defaults(capsys):
         "eval": ("--checkpoint", "--num-envs", "--device", "--terrain-matrix"),
         "export": ("--out",),
         "sim2sim": ("--command", "--seconds", "--warmup", "--action-delay", "--viewer"),
-        "ablate": ("--vary", "--seeds", "--minutes", "--iterations", "--out", "--device", "--num-envs"),
+        "ablate": (
+            "--vary",
+            "--seeds",
+            "--algo",
+            "--minutes",
+            "--iterations",
+            "--out",
+            "--device",
+            "--num-envs",
+            "--set",
+        ),
     }
     for command, expected in flags.items():
         words = help_text(command, capsys)

@@ -4,6 +4,9 @@ I/O, terminations kept apart from truncations, same-step autoreset, and the obse
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -85,3 +88,13 @@ def test_bad_input_is_named():
         UserInputError, match=r"^Unknown arrays 'jax'. Valid arrays are: \['torch', 'numpy'\]"
     ):
         make_vec("go1-flat", 2, device="cpu", arrays="jax")
+
+
+def test_the_readmes_loop_runs():
+    """README's CleanRL-style loop, on the CPU with 8 envs for 5 steps."""
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    (loop,) = [block for block in re.findall(r"```python\n(.*?)```", readme, re.S) if "make_vec" in block]
+    small = loop.replace('"cuda"', '"cpu"').replace(".cuda()", "").replace("4096", "8").replace("10_000", "5")
+    namespace: dict = {}
+    exec(small, namespace)
+    assert torch.isfinite(namespace["loss"]) and namespace["obs"].shape[0] == 8

@@ -1,0 +1,43 @@
+"""The ablation report's table: learning speed (the mean return over training) and the safety
+filter's intervention rate beside the final return and eval's tracking, from hand-made runs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from locomotion.ablate import DONE, Ablation, write_report
+
+# per variant and seed: Train/mean_reward at iterations 0..2, Safety/intervention_rate (or none)
+RUNS = {
+    "true": [([1.0, 2.0, 3.0], [0.2, 0.4, 0.6]), ([3.0, 4.0, 5.0], [0.1, 0.1, 0.1])],
+    "false": [([2.0, 2.0, 2.0], None), ([4.0, 4.0, 4.0], None)],
+}
+
+
+def _write_run(run_dir: Path, returns: list[float], rates: list[float] | None, error: float) -> None:
+    run_dir.mkdir(parents=True)
+    rows = ["iteration,wall_time_s,tag,value"]
+    rows += [f"{i},{i},Train/mean_reward,{v}" for i, v in enumerate(returns)]
+    rows += [f"{i},{i},Safety/intervention_rate,{v}" for i, v in enumerate(rates or [])]
+    (run_dir / "metrics.csv").write_text("\n".join(rows) + "\n")
+    done = {"checkpoint": "model_2.pt", "summary": {"lin_vel_error": error}, "matrix": []}
+    (run_dir / DONE).write_text(json.dumps(done))
+
+
+def test_the_table_shows_learning_speed_and_intervention_rate(tmp_path):
+    ablation = Ablation("go1-flat", "safety.enabled", ("true", "false"), 2, 3, None, tmp_path, "cpu", 8)
+    for value, seeds in RUNS.items():
+        for seed, (returns, rates) in enumerate(seeds):
+            _write_run(ablation.run_dir(value, seed), returns, rates, error=0.1 * (seed + 1))
+    report = write_report(ablation).read_text()
+    header, _, on, off = (line.rstrip(" |") for line in report.splitlines()[-4:])
+    assert header.split(" | ")[1:5] == [
+        "final mean return",
+        "learning speed",
+        "final terrain level",
+        "intervention rate",
+    ]
+    # on: final returns 3, 5; speeds mean(1, 2, 3) = 2 and 4; rates mean(.2, .4, .6) = .4 and .1
+    assert on.split(" | ")[1:6] == ["4.000 ± 1.000", "3.000 ± 1.000", "-", "0.250 ± 0.150", "0.150 ± 0.050"]
+    assert off.split(" | ")[1:6] == ["3.000 ± 1.000", "3.000 ± 1.000", "-", "-", "0.150 ± 0.050"]
