@@ -410,6 +410,10 @@ class Scene:
             [self._actuator(joint_id, f"{where}: joints[{i}]") for i, joint_id in enumerate(ids)]
         )
         self.default_pos = np.array([j.default_pos for j in spec.joints])
+        for name in ("position_alpha", "velocity_alpha"):
+            alpha = getattr(spec.safety, name)
+            if not 0 < alpha <= 1:
+                raise DeployError(f"{where}: safety.{name} must be in (0, 1], got {alpha}")
         joints = spec.joints
         self.kp, self.kd = np.array([j.kp for j in joints]), np.array([j.kd for j in joints])
         self.limits = (  # (q_lo, q_hi, v_max, τ_max) of `safe_target`

@@ -142,6 +142,11 @@ BAD_SPECS = [
         _set("joints.3.name", "FL_hip_jointt"),
         "joints[3].name 'FL_hip_jointt' is not a joint of robot.mjcf",
     ),
+    (
+        "safety rate out of range",
+        _set("safety.velocity_alpha", 0.0),
+        "safety.velocity_alpha must be in (0, 1], got 0.0",
+    ),
 ]
 
 
