@@ -290,6 +290,7 @@ BAD_VALUES = [
         "randomization.friction must be [lo, hi] with 0 <= lo <= hi, got [-1.0, 0.0]",
     ),
     ("rewards.track_lin_vel_xy.std=0", "rewards.track_lin_vel_xy.std must be > 0, got 0.0"),
+    ("safety.position_alpha=0", "safety.position_alpha must be in (0, 1], got 0.0"),
     (
         "algo.ppo.num_mini_batches=1000",
         "algo.ppo.num_mini_batches must be <= num_envs × num_steps_per_env = 96",
