@@ -43,6 +43,17 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class SafetyConfig:
+    """The safety filter on PD targets (`locomotion/sim/safety.py`), in training, eval and the export:
+    position and velocity limits by discrete-time control-barrier functions, h(x_{k+1}) ≥ (1 − α) h(x_k),
+    and the PD torque inside the effort limit. Off by default."""
+
+    enabled: bool = False
+    position_alpha: Annotated[float, DISCOUNT] = 0.2  # α of the position limits: 1 lets q* reach them
+    velocity_alpha: Annotated[float, DISCOUNT] = 0.5  # α of the velocity limits
+
+
+@dataclass(frozen=True)
 class CommandCurriculumConfig:
     """Widen the vx range by `step` whenever episodes track it better than `threshold` of the max."""
 
@@ -195,7 +206,7 @@ class PPOConfig:
 
 @dataclass(frozen=True)
 class OffPolicyConfig:
-    """What SAC and TD3 share (`locomotion/algos/`). Defaults follow FastTD3 / FastSAC (Seo et al.,
+    """What SAC, TD3 and DDPG share (`locomotion/algos/`). Defaults follow FastTD3 / FastSAC (Seo et al.,
     2025): thousands of envs, large batches, several updates per env step, replay on the device."""
 
     # env steps of all envs per iteration, then their gradient updates
@@ -228,9 +239,12 @@ class OffPolicyConfig:
 
 @dataclass(frozen=True)
 class TD3Config(OffPolicyConfig):
-    """TD3 (Fujimoto et al., 2018) with FastTD3's per-env exploration noise."""
+    """TD3 (Fujimoto et al., 2018) with FastTD3's per-env exploration noise. TD3's three changes to
+    DDPG are settings: with all three off this is DDPG (`[algo.ddpg]`, `--algo ddpg`)."""
 
-    # d: the actor and the targets update every d critic updates
+    twin_critics: bool = True  # clipped double-Q: y takes the min of two target critics; false: one
+    target_policy_smoothing: bool = True  # ã' = π'(s') + clipped noise; false: ã' = π'(s')
+    # d: the actor and the targets update every d critic updates; 1: no delay
     policy_delay: Annotated[int, AT_LEAST_ONE] = 2
     # per-env σ, drawn at each reset; × action_bound
     exploration_std: Annotated[tuple[float, float], Range(ge=0, ordered="<=")] = (0.2, 0.8)
@@ -252,9 +266,14 @@ class SACConfig(OffPolicyConfig):
 
 @dataclass(frozen=True)
 class AlgoConfig:
+    """Each algorithm's settings. A table's defaults are its field's default: `ddpg` is TD3 with its
+    three changes off (Lillicrap et al., 2016, as the TD3 paper runs it), and keys set under
+    `[algo.ddpg]` change that preset, not TD3's defaults."""
+
     ppo: PPOConfig = PPOConfig()
     sac: SACConfig = SACConfig()
     td3: TD3Config = TD3Config()
+    ddpg: TD3Config = TD3Config(twin_critics=False, target_policy_smoothing=False, policy_delay=1)
 
 
 @dataclass(frozen=True)
@@ -270,6 +289,7 @@ class TaskConfig:
     # otherwise learn that ending the episode is cheaper than paying the penalties.
     only_positive_rewards: bool = False
     sim: SimConfig = SimConfig()
+    safety: SafetyConfig = SafetyConfig()
     commands: CommandConfig = CommandConfig()
     randomization: RandomizationConfig = RandomizationConfig()
     terrain: TerrainConfig = TerrainConfig()

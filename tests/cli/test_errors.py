@@ -66,6 +66,11 @@ CASES = [
         "--device cuda was asked for, but no CUDA device is available",
     ),
     ("malformed CUDA device", ["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'"),
+    (
+        "unknown algorithm",
+        ["train", "go1-flat", "--algo", "dqn", "--device", "cpu"],
+        "argument --algo: invalid choice: 'dqn'",
+    ),
     ("resume without a run", ["train", "--resume", "no/such/run"], "not a run directory"),
     ("zero envs", ["train", "go1-flat", "--num-envs", "0"], "argument --num-envs: must be >= 1, got 0"),
     (
@@ -234,7 +239,17 @@ def test_help_shows_every_flag_with_defaults(capsys):
         "eval": ("--checkpoint", "--num-envs", "--device", "--terrain-matrix"),
         "export": ("--out",),
         "sim2sim": ("--command", "--seconds", "--warmup", "--action-delay", "--viewer"),
-        "ablate": ("--vary", "--seeds", "--minutes", "--iterations", "--out", "--device", "--num-envs"),
+        "ablate": (
+            "--vary",
+            "--seeds",
+            "--algo",
+            "--minutes",
+            "--iterations",
+            "--out",
+            "--device",
+            "--num-envs",
+            "--set",
+        ),
     }
     for command, expected in flags.items():
         words = help_text(command, capsys)
@@ -275,6 +290,7 @@ BAD_VALUES = [
         "randomization.friction must be [lo, hi] with 0 <= lo <= hi, got [-1.0, 0.0]",
     ),
     ("rewards.track_lin_vel_xy.std=0", "rewards.track_lin_vel_xy.std must be > 0, got 0.0"),
+    ("safety.position_alpha=0", "safety.position_alpha must be in (0, 1], got 0.0"),
     (
         "algo.ppo.num_mini_batches=1000",
         "algo.ppo.num_mini_batches must be <= num_envs × num_steps_per_env = 96",
