@@ -52,6 +52,11 @@ class Range:
         elif not bounds.holds(value):
             raise UserInputError(f"{where} must be {bounds.text()}, got {value!r}")
 
+    def describe(self, fields: Mapping[str, Any] | None = None) -> str:
+        """The rule as `check`'s errors state it: `> 0`, `[lo, hi] with 0 <= lo <= hi`, ..."""
+        bounds = _Resolved(self, fields or {})
+        return f"[lo, hi] with {bounds.chain()}" if self.ordered else bounds.text()
+
 
 class _Resolved:
     """A range's bounds with the sibling fields they name replaced by those fields' values."""
