@@ -21,12 +21,12 @@ from locomotion.algos import ALGORITHMS
 from locomotion.algos.replay_buffer import ReplayBuffer
 from locomotion.config import OffPolicyConfig
 from locomotion.env.env import LocomotionEnv
-from locomotion.errors import UserInputError, unknown_name
+from locomotion.errors import LearnerDiverged, UserInputError, unknown_name
 from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import save_atomic
 from locomotion.train.distributed import any_rank, broadcast_modules, init_process_group, ranks
 from locomotion.train.interrupt import Interrupt, Interrupted
-from locomotion.train.logger import EpisodeReturns, LearnerDiverged, RunWriter, device_clock
+from locomotion.train.logger import EpisodeReturns, RunWriter, device_clock
 
 
 class Means:
@@ -98,6 +98,7 @@ class OffPolicyRunner:
         init_process_group(env.device)
         self.current_learning_iteration = 0
         self._last_print = -math.inf
+        self.writer: RunWriter | None = None  # rank 0's, while it learns
 
     def _collect_step(self) -> None:
         """Explore from `obs`, step every env and store the transition."""
@@ -133,7 +134,10 @@ class OffPolicyRunner:
             "meta": self.meta,
             "curricula": self.env.curriculum_state(),
         }
-        save_atomic(checkpoint, self.run_dir / f"model_{iteration}.pt")
+        path = self.run_dir / f"model_{iteration}.pt"
+        save_atomic(checkpoint, path)
+        if self.writer is not None:
+            self.writer.save_model(str(path), iteration)
 
     def learn(self, iterations: int, init_at_random_ep_len: bool = False) -> None:
         """Run `iterations` iterations, or until the deadline; checkpoint every `save_interval`
@@ -144,7 +148,7 @@ class OffPolicyRunner:
             env.episode_length.copy_(torch.randint_like(env.episode_length, env.max_episode_steps))
         broadcast_modules(self.algo.checkpointed_modules())  # every rank starts from rank 0's networks
         main = ranks().is_main  # only rank 0 logs and checkpoints
-        writer = RunWriter(str(self.run_dir), self.purge_step) if main else None
+        self.writer = writer = RunWriter(str(self.run_dir), self.purge_step) if main else None
         self.obs.update_(env.obs)  # a resume reset the envs
         self.reset.fill_(True)  # every episode is new
         first, last = self.current_learning_iteration, self.current_learning_iteration + iterations - 1
@@ -167,6 +171,7 @@ class OffPolicyRunner:
         finally:
             if writer is not None:
                 writer.stop()
+            self.writer = None
 
     def _iteration(self, it: int, writer: RunWriter | None) -> dict[str, float]:
         """Collect, then update, then log iteration `it`; returns the scalars logged."""

@@ -1,8 +1,9 @@
-"""Training logs: TensorBoard plus a CSV of the same scalars, and a one-line progress display."""
+"""Training logs: a CSV of every scalar plus TensorBoard or W&B, and a one-line progress display."""
 
 from __future__ import annotations
 
 import csv
+import json
 import math
 import sys
 import time
@@ -13,17 +14,15 @@ from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.logger import Logger
 from torch.utils.tensorboard import SummaryWriter
 
+from locomotion.errors import LearnerDiverged
 from locomotion.files import write_text_atomic
 from locomotion.train.distributed import any_rank
 from locomotion.train.interrupt import Interrupt, Interrupted
+from locomotion.train.wandb_sink import LoggerSettings, WandbSink
 
 # Long format: iteration, wall_time_s, tag, value. wall_time_s counts training time; a resumed run's
 # clock goes on from its last row, so the downtime between a kill and the resume is left out.
 METRICS_CSV = "metrics.csv"
-
-
-class LearnerDiverged(RuntimeError):
-    """A loss became NaN or infinite; the run stops before saving a broken model."""
 
 
 class BudgetReached(Exception):
@@ -35,35 +34,54 @@ class BudgetReached(Exception):
 
 
 class RunWriter(LogWriter):
-    """rsl_rl's log writer: every scalar goes to TensorBoard and to `metrics.csv`.
+    """rsl_rl's log writer: every scalar goes to `metrics.csv` and to TensorBoard or W&B, as the
+    run's run.json says (`train --logger`, `locomotion/train/wandb_sink.py`).
 
     A resumed run passes `purge_step`, the iteration it resumes at: TensorBoard then hides the
     events of that step and later ones which a killed run had logged (`truncate_metrics` drops
-    them from metrics.csv), so the curves do not overlap."""
+    them from metrics.csv), so the curves do not overlap. W&B steps only go forward: a W&B run keeps
+    what the killed run logged after its last checkpoint."""
 
     def __init__(self, log_dir: str, purge_step: int | None = None):
-        path = Path(log_dir) / METRICS_CSV
+        run_dir = Path(log_dir)
+        path = run_dir / METRICS_CSV
         self._start = time.monotonic() - _logged_seconds(path)
-        self._tensorboard = SummaryWriter(log_dir=log_dir, flush_secs=10, purge_step=purge_step)
+        settings = logger_settings(run_dir)
+        self._sink: SummaryWriter | WandbSink
+        if settings.logger == "wandb":
+            self._sink = WandbSink(run_dir, settings)
+        else:
+            self._sink = SummaryWriter(log_dir=log_dir, flush_secs=10, purge_step=purge_step)
         self._file = open(path, "a", newline="")  # noqa: SIM115  (open for the run)
         self._csv = csv.writer(self._file)
         if self._file.tell() == 0:
             self._csv.writerow(["iteration", "wall_time_s", "tag", "value"])
 
     def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
-        self._tensorboard.add_scalar(tag, scalar_value, global_step)
         if not tag.endswith("/time"):  # rsl_rl's wall-clock-indexed copies; the CSV has wall_time_s
             elapsed = time.monotonic() - self._start
             self._csv.writerow([global_step, f"{elapsed:.3f}", tag, f"{float(scalar_value):.6g}"])
+            self._sink.add_scalar(tag, scalar_value, global_step)
 
     def end_iteration(self) -> None:
         """Flush both, so that a kill loses no iteration that a checkpoint holds."""
         self._file.flush()
-        self._tensorboard.flush()
+        self._sink.flush()
+
+    def save_model(self, model_path: str, it: int) -> None:
+        """A checkpoint was written: W&B uploads it when the run asked for that."""
+        if isinstance(self._sink, WandbSink):
+            self._sink.save_checkpoint(Path(model_path), it)
 
     def stop(self) -> None:
-        self._tensorboard.close()
+        self._sink.close()
         self._file.close()
+
+
+def logger_settings(run_dir: Path) -> LoggerSettings:
+    """The run's logging, from its run.json (TensorBoard for runs made before there was a choice)."""
+    path = run_dir / "run.json"
+    return LoggerSettings(**json.loads(path.read_text()).get("logging", {}) if path.exists() else {})
 
 
 def _logged_seconds(path: Path) -> float:

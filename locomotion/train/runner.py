@@ -4,7 +4,7 @@ checkpoints, safe resume, a time budget and a checkpoint on Ctrl-C or SIGTERM.
 A run directory holds:
   config.json   the resolved task config          run.json     algorithm, seed, envs, device
   model_<i>.pt  checkpoints after iteration i      metrics.csv  every logged scalar
-  events.*      TensorBoard                        git/         code state, from rsl_rl (--log-git-diff)
+  events.*      TensorBoard (or wandb/: W&B)       git/         code state, from rsl_rl (--log-git-diff)
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import contextlib
 import io
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +45,7 @@ from locomotion.train.logger import (
 from locomotion.train.ppo import rsl_rl_cfg
 from locomotion.train.run_dir import new_run_dir
 from locomotion.train.vecenv import RslRlVecEnv
+from locomotion.train.wandb_sink import LoggerSettings
 from locomotion.typed import to_dict
 
 CHECKPOINT_FORMAT = 1
@@ -65,6 +66,7 @@ class TrainRequest:
     algo: str = "ppo"  # ppo (rsl_rl), sac or td3
     graph: bool = True  # replay each policy step from CUDA graphs (on CUDA); False: eager
     log_git_diff: bool = False  # rsl_rl's git/<repo>.diff of the code's repositories (PPO)
+    logging: LoggerSettings = field(default_factory=LoggerSettings)  # TensorBoard or W&B, beside metrics.csv
 
 
 def checkpoint_meta(env: LocomotionEnv, algo: str) -> dict[str, Any]:
@@ -207,6 +209,8 @@ class Runner(OnPolicyRunner):
             "curricula": self.env.env.curriculum_state(),
         }
         save_atomic(checkpoint, Path(path))
+        if self.logger.writer is not None:
+            self.logger.writer.save_model(path, self.current_learning_iteration)
 
     def restore(self, checkpoint: dict[str, Any], path: Path) -> None:
         """Continue after the checkpoint's iteration with its weights, optimizer and normalizers."""
@@ -311,6 +315,7 @@ def _write_run_info(request: TrainRequest, env: LocomotionEnv, where: Ranks) -> 
         "world_size": where.world_size,
         "device": env.device,
         "graph": request.graph and env.device.startswith("cuda"),
+        "logging": asdict(request.logging),
     }
     write_text_atomic(request.run_dir / "run.json", json.dumps(run_info, indent=2) + "\n")
 

@@ -17,11 +17,10 @@ from locomotion.algos.offpolicy import Means, OffPolicyRunner
 from locomotion.config import load_task
 from locomotion.deploy import read_spec
 from locomotion.env.env import LocomotionEnv
-from locomotion.errors import UserInputError
+from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.policy import build_actor
 from locomotion.rollout import Rollout
 from locomotion.train.checkpoint import load_checkpoint
-from locomotion.train.logger import LearnerDiverged
 from locomotion.train.runner import TrainRequest, checkpoint_meta, train
 from tests.conftest import assert_runner_matches_env, run_cli
 
