@@ -131,13 +131,18 @@ def normalized_heights(heights: np.ndarray) -> np.ndarray:
 
 def compile_xml(xml: str, terrain_heights: np.ndarray | None = None) -> mujoco.MjModel:
     """Rebuild a scene's model from `Scene.xml`, restoring its heightfield from `terrain_heights`."""
+    return scene_spec(xml, terrain_heights).compile()
+
+
+def scene_spec(xml: str, terrain_heights: np.ndarray | None = None) -> mujoco.MjSpec:
+    """The spec of `compile_xml`, to edit before compiling."""
     spec = mujoco.MjSpec.from_string(xml)
     for hfield in spec.hfields:
         if terrain_heights is None:
             raise ValueError("this scene has a heightfield: pass its terrain_heights")
         hfield.nrow, hfield.ncol = terrain_heights.shape
         hfield.userdata = normalized_heights(terrain_heights).ravel().tolist()
-    return spec.compile()
+    return spec
 
 
 def _add_pd_actuators(spec: mujoco.MjSpec, table: JointTable) -> None:
