@@ -1,4 +1,5 @@
-"""Physics and policy-step throughput of the batched simulator, for `locomotion bench`."""
+"""Physics and policy-step throughput of the batched simulator, for `locomotion bench`, with zero
+actions (the default pose held) or random ones."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from locomotion.sim.scene import build_scene
 @dataclass(frozen=True)
 class BenchResult:
     robot: str
+    policy: str  # zero or random
     device: str
     num_envs: int
     steps: int
@@ -55,11 +57,14 @@ def time_sim(sim: BatchedSim, steps: int, action_range: float, warmup: int = 10,
     return time.perf_counter() - start
 
 
-def run_bench(robot: str, num_envs: int, steps: int, device: str | None, decimation: int = 4) -> BenchResult:
+def run_bench(
+    robot: str, num_envs: int, steps: int, device: str | None, decimation: int = 4, policy: str = "random"
+) -> BenchResult:
+    """`policy` zero: actions 0; random: uniform in ±1 (× action_scale) each step."""
     sim = BatchedSim(build_scene(load_robot(robot)), num_envs, device=device, decimation=decimation)
-    seconds = time_sim(sim, steps, action_range=1.0)
+    seconds = time_sim(sim, steps, action_range=0.0 if policy == "zero" else 1.0)
     policy_dt = float(sim.scene.model.opt.timestep) * decimation
-    return BenchResult(robot, sim.device, num_envs, steps, decimation, policy_dt, seconds)
+    return BenchResult(robot, policy, sim.device, num_envs, steps, decimation, policy_dt, seconds)
 
 
 def _synchronize(device: str) -> None:

@@ -15,7 +15,11 @@ class UserInputError(ValueError):
 
 
 class DeviceError(RuntimeError):
-    """A requested compute device is missing."""
+    """A requested compute device (or renderer) is missing."""
+
+
+class LearnerDiverged(RuntimeError):
+    """A loss became NaN or infinite; the run stops before saving a broken model."""
 
 
 def unknown_name(kind: str, name: str, valid: Iterable[str], plural: str | None = None) -> UserInputError:

@@ -19,8 +19,8 @@ from locomotion.env.env import LocomotionEnv, StepResult
 from locomotion.errors import UserInputError
 from locomotion.gait import GaitMetrics
 from locomotion.plots import save_heatmaps
-from locomotion.policy import load_policy
-from locomotion.rollout import Recorder
+from locomotion.policy import policy_for
+from locomotion.rollout import Recorder, Rollout
 from locomotion.sim.capture import CapturedStep
 from locomotion.terrain.grid import column_types
 
@@ -79,16 +79,16 @@ class TrackingMetrics:
 
 def run_policy(
     env: LocomotionEnv,
-    checkpoint: Path,
+    checkpoint: Path | str,
     steps: int,
     metrics: TrackingMetrics,
     recorder: Recorder | None = None,
     gait: GaitMetrics | None = None,
     graph: bool = True,
 ) -> None:
-    """Step `env` with the checkpoint's policy; each policy step (actions, env step, metrics) is
-    replayed from CUDA graphs on CUDA, unless `graph` is off."""
-    policy = load_policy(checkpoint, env)
+    """Step `env` with the checkpoint's policy (or a `NO_NETWORK` one, by name); each policy step
+    (actions, env step, metrics) is replayed from CUDA graphs on CUDA, unless `graph` is off."""
+    policy = policy_for(checkpoint, env)
     obs = env.obs.clone()  # the policy's input, written in place every step
 
     def policy_step() -> StepResult:
@@ -108,21 +108,21 @@ def run_policy(
 
 def play(
     task: TaskConfig,
-    checkpoint: Path,
+    checkpoint: Path | str,
     num_envs: int,
     steps: int,
     device: str | None,
-    record: Path | None,
+    record: bool = False,
     graph: bool = True,
-) -> dict[str, float]:
+) -> tuple[dict[str, float], Rollout | None]:
+    """The tracking metrics of `steps` steps of the checkpoint's policy (or a `NO_NETWORK` one), and
+    the rollout when `record` is on."""
     env = LocomotionEnv(for_play(task), num_envs, device=device, seed=0)
     # errors count after a 1 s warm-up, or after half of a shorter run, so that some steps count
     metrics = TrackingMetrics(env, warmup_steps=min(round(1.0 / env.step_dt), steps // 2))
     recorder = Recorder(env, str(checkpoint)) if record else None
     run_policy(env, checkpoint, steps, metrics, recorder, graph=graph)
-    if record is not None and recorder is not None:
-        recorder.rollout().save(record)
-    return metrics.summary()
+    return metrics.summary(), recorder.rollout() if recorder is not None else None
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""Policies from checkpoints: the trained actor, rebuilt from the checkpoint's own description."""
+"""Policies from checkpoints: the trained actor, rebuilt from the checkpoint's own description; and
+the two policies without a network (`--policy zero|random`) that check a new robot."""
 
 from __future__ import annotations
 
@@ -26,6 +27,8 @@ if TYPE_CHECKING:
 Policy = Callable[[TensorDict], torch.Tensor]
 Module = TypeVar("Module", bound=nn.Module)
 _BUNDLED = Path(__file__).resolve().parent / "policies"
+# zero: every action 0, so PD holds the default pose; random: uniform in ±1 (× action_scale) each step
+NO_NETWORK = ("zero", "random")
 
 
 def bundled_policy(task_name: str) -> Path:
@@ -67,6 +70,16 @@ def _load(actor: Module, checkpoint: dict[str, Any]) -> Module:
     except RuntimeError as e:
         raise UserInputError(f"The checkpoint's actor does not fit: {str(e).splitlines()[0]}") from None
     return actor
+
+
+def policy_for(source: Path | str, env: LocomotionEnv) -> Policy:
+    """A checkpoint's policy (`load_policy`), or one of `NO_NETWORK` by name."""
+    if source not in NO_NETWORK:
+        return load_policy(Path(source), env)
+    actions = torch.zeros(env.num_envs, env.num_actions, device=env.device)  # [N, nj]
+    if source == "zero":
+        return lambda observations: actions
+    return lambda observations: actions.uniform_(-1.0, 1.0, generator=env.generator)
 
 
 def load_policy(path: Path, env: LocomotionEnv) -> Policy:

@@ -61,14 +61,17 @@ def device(request) -> str:
     return request.param
 
 
-def run_cli(*args: str, cwd=None, timeout: float = 300) -> subprocess.CompletedProcess:
-    """Run `locomotion ARGS` as a user would, in a fresh process."""
+def run_cli(
+    *args: str, cwd=None, timeout: float = 300, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """Run `locomotion ARGS` as a user would, in a fresh process (with `env` added to the environment)."""
     return subprocess.run(
         [sys.executable, "-m", "locomotion", *map(str, args)],
         capture_output=True,
         text=True,
         timeout=timeout,
         cwd=cwd,
+        env=os.environ | (env or {}),
     )
 
 

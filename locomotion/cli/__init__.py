@@ -9,20 +9,45 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Callable
 from typing import NoReturn
 
-from locomotion.cli import ablate, bench, evaluate, export, listing, play, replay, sim2sim, terrain, train
-from locomotion.errors import DeviceError, UserInputError
-from locomotion.train.logger import LearnerDiverged
+from locomotion.cli import (
+    ablate,
+    bench,
+    config,
+    evaluate,
+    export,
+    listing,
+    play,
+    replay,
+    sim2sim,
+    terrain,
+    train,
+)
+from locomotion.errors import DeviceError, LearnerDiverged, UserInputError
 
 EXIT_BAD_INPUT = 2
 EXIT_BROKEN_PIPE = 128 + 13  # as a shell reports a process that SIGPIPE ended
-COMMANDS = (listing, train, play, replay, evaluate, export, sim2sim, terrain, ablate, bench)
+COMMANDS = (listing, config, train, play, replay, evaluate, export, sim2sim, terrain, ablate, bench)
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
     """Bad arguments get the one-line error every other bad input gets, without the usage block.
-    `add_subparsers` makes the subcommands' parsers of this class too."""
+    `add_subparsers` makes the subcommands' parsers of this class too.
+
+    `arguments`, when given, adds the parser's arguments the first time it parses: a subcommand
+    whose arguments live in a heavy module pays for its import only when it is the command given."""
+
+    def __init__(self, *args, arguments: Callable[[argparse.ArgumentParser], None] | None = None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._deferred_arguments = arguments
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[no-untyped-def]  # argparse's
+        if self._deferred_arguments is not None:
+            add, self._deferred_arguments = self._deferred_arguments, None
+            add(self)
+        return super().parse_known_args(args, namespace)
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")

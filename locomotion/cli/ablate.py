@@ -6,7 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from locomotion.ablate import Ablation, parse_vary, run_ablation
 from locomotion.cli.common import (
     add_env_options,
     check_output_dir,
@@ -15,8 +14,6 @@ from locomotion.cli.common import (
     positive,
     positive_float,
 )
-from locomotion.config import load_task
-from locomotion.train.interrupt import Interrupted
 
 DEFAULT_ITERATIONS = 500
 
@@ -44,6 +41,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    from locomotion.ablate import Ablation, parse_vary, run_ablation
+    from locomotion.config import load_task
+    from locomotion.train.interrupt import Interrupted
+
     key, values = parse_vary(args.vary)
     task = load_task(args.task)
     device, num_envs = device_and_envs(args)

@@ -1,4 +1,8 @@
-"""Options shared by the commands that build envs."""
+"""Options shared by the commands that build envs.
+
+Every `locomotion/cli/` module imports only the standard library and light modules of ours at its
+top, so that `locomotion --help` and each `SUBCOMMAND --help` answer at once: torch, Warp, MuJoCo,
+rsl_rl and viser are imported inside the commands' `run`."""
 
 from __future__ import annotations
 
@@ -7,11 +11,11 @@ import math
 import tempfile
 from pathlib import Path
 
-from locomotion.errors import UserInputError
-from locomotion.sim.device import resolve_device
+from locomotion.errors import UserInputError, note
 
 CPU_NUM_ENVS = 64
 GPU_NUM_ENVS = 4096
+TARGET_HELP = "bundled task name, task .toml path, run directory, or a checkpoint (model_<i>.pt) in one"
 
 
 class _DefaultsFormatter(argparse.HelpFormatter):
@@ -51,7 +55,8 @@ def add_overrides(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a task config field, e.g. rewards.feet_air_time.weight=0.5; repeatable",
+        help="override a task config field, e.g. rewards.feet_air_time.weight=0.5; repeatable "
+        "(`locomotion config TASK` lists every field, its type, default and range)",
     )
 
 
@@ -112,9 +117,20 @@ def _check_writable(path: Path, folder: Path) -> None:
         raise UserInputError(f"{path} cannot be written: {folder}: {e.strerror}") from None
 
 
+def chosen_device(requested: str | None) -> str:
+    """--device resolved; when it was left out, one line on stderr says which device was picked."""
+    from locomotion.sim.device import resolve_device  # torch and Warp: only once a command runs
+
+    device = resolve_device(requested)
+    if requested is None:
+        why = "the first CUDA device" if device.startswith("cuda") else "no CUDA device was found"
+        note(f"running on {device}: {why} (choose with --device cuda|cuda:N|cpu)")
+    return device
+
+
 def device_and_envs(
     args: argparse.Namespace, cpu: int = CPU_NUM_ENVS, gpu: int = GPU_NUM_ENVS
 ) -> tuple[str, int]:
     """The resolved device, and --num-envs or the default for that device."""
-    device = resolve_device(args.device)
+    device = chosen_device(args.device)
     return device, args.num_envs or (gpu if device.startswith("cuda") else cpu)

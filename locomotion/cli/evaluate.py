@@ -7,23 +7,15 @@ import dataclasses
 from pathlib import Path
 
 from locomotion.cli.common import (
+    TARGET_HELP,
     add_eager_option,
     add_env_options,
     add_overrides,
     check_output_dir,
     check_output_file,
+    chosen_device,
     formatter,
 )
-from locomotion.cli.runs import TARGET_HELP, task_and_checkpoint
-from locomotion.evaluate import (
-    eval_env,
-    evaluate,
-    format_report,
-    json_text,
-    save_terrain_matrix,
-    terrain_matrix,
-)
-from locomotion.sim.device import resolve_device
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -56,8 +48,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    from locomotion.cli.runs import task_and_checkpoint
+    from locomotion.evaluate import (
+        eval_env,
+        evaluate,
+        format_report,
+        json_text,
+        save_terrain_matrix,
+        terrain_matrix,
+    )
+
     task, checkpoint = task_and_checkpoint(args.task, args.checkpoint, tuple(args.overrides))
-    device = resolve_device(args.device)
+    device = chosen_device(args.device)
     if args.terrain_matrix:
         out = args.out or Path(f"eval-{task.name}-terrain")
         check_output_dir(out)

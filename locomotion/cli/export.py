@@ -6,8 +6,6 @@ import argparse
 from pathlib import Path
 
 from locomotion.cli.common import check_output_dir, formatter
-from locomotion.cli.runs import export_checkpoint
-from locomotion.export import export
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -29,6 +27,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    from locomotion.cli.runs import export_checkpoint
+    from locomotion.export import export
+
     checkpoint = export_checkpoint(args.checkpoint)
     check_output_dir(args.out if args.out is not None else checkpoint.parent)
     for path in export(checkpoint, args.out):

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from locomotion.config import bundled_tasks, load_task
-from locomotion.robot import bundled_robots, load_robot
-
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("list", help="list the bundled tasks and robots")
@@ -14,6 +11,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    from locomotion.config import bundled_tasks, load_task
+    from locomotion.robot import bundled_robots, load_robot
+
     print("tasks:")
     for name in bundled_tasks():
         task = load_task(name)

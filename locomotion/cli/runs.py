@@ -21,7 +21,6 @@ from locomotion.errors import UserInputError, unknown_name
 from locomotion.policy import bundled_policy
 from locomotion.train.checkpoint import checkpoints, latest_checkpoint, load_checkpoint
 
-TARGET_HELP = "bundled task name, task .toml path, run directory, or a checkpoint (model_<i>.pt) in one"
 CONFIG = "config.json"
 
 
@@ -31,15 +30,6 @@ def task_and_checkpoint(
     """The task to build envs for and the checkpoint to load, from play's and eval's TARGET and
     --checkpoint. The checkpoint is opened once here, so that a bad one fails before any env is built."""
     path = Path(target)
-    if path.is_dir():
-        if not (path / CONFIG).is_file():
-            raise UserInputError(
-                f"{path} is not a run directory (no {CONFIG}); give a task or a run directory"
-            )
-        task = read_config(path / CONFIG, overrides)
-        chosen = checkpoint or latest_checkpoint(path)
-        load_checkpoint(chosen)
-        return task, chosen
     if path.suffix == ".pt":
         if checkpoint is not None:
             raise UserInputError(f"{target} is a checkpoint already; drop --checkpoint {checkpoint}")
@@ -47,13 +37,28 @@ def task_and_checkpoint(
         if (path.parent / CONFIG).is_file():
             return read_config(path.parent / CONFIG, overrides), path
         return config_from_dict(json.loads(meta["config"]), overrides), path  # a checkpoint on its own
+    task = task_of(target, overrides)
+    if path.is_dir():
+        chosen = checkpoint or latest_checkpoint(path)
+    else:
+        chosen = checkpoint or bundled_policy(task.name)
+    load_checkpoint(chosen)
+    return task, chosen
+
+
+def task_of(target: str, overrides: tuple[str, ...] = ()) -> TaskConfig:
+    """The task of a TARGET that is a bundled task name, a task .toml or a run directory."""
+    path = Path(target)
+    if path.is_dir():
+        if not (path / CONFIG).is_file():
+            raise UserInputError(
+                f"{path} is not a run directory (no {CONFIG}); give a task or a run directory"
+            )
+        return read_config(path / CONFIG, overrides)
     if path.suffix != ".toml" and target not in bundled_tasks():
         error = unknown_name("task", target, bundled_tasks())
         raise UserInputError(f"{error} (or give a task .toml path, a run directory or a checkpoint)")
-    task = load_task(target, overrides)
-    chosen = checkpoint or bundled_policy(task.name)
-    load_checkpoint(chosen)
-    return task, chosen
+    return load_task(target, overrides)
 
 
 def export_checkpoint(target: Path) -> Path:

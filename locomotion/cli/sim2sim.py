@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from locomotion import deploy
 from locomotion.cli.common import formatter
 from locomotion.errors import UserInputError
 
@@ -18,12 +17,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "steps mujoco.mj_step with the exported PD gains and timing. Without --command, one robot per "
         "eval command, as `locomotion eval` measures; with it, one robot through the segments in order. "
         "locomotion/deploy.py does the same alone: copy it and run `python deploy.py EXPORT_DIR ...`.",
+        arguments=_arguments,
     )
-    deploy.add_arguments(p)
     p.set_defaults(func=run)
 
 
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    from locomotion import deploy  # mujoco and numpy: imported once this is the command given
+
+    deploy.add_arguments(parser)
+
+
 def run(args: argparse.Namespace) -> None:
+    from locomotion import deploy
+
     try:
         print(deploy.run(args))
     except deploy.DeployError as e:

@@ -6,10 +6,7 @@ import argparse
 from pathlib import Path
 
 from locomotion.cli.common import add_overrides, check_output_file, formatter
-from locomotion.config import load_task
 from locomotion.errors import UserInputError
-from locomotion.terrain.grid import generate
-from locomotion.terrain.preview import save_preview
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -23,6 +20,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    from locomotion.config import load_task
+    from locomotion.terrain.grid import generate
+    from locomotion.terrain.preview import save_preview
+
     task = load_task(args.task, tuple(args.overrides))
     if task.terrain.kind != "grid":
         raise UserInputError(f"Task {task.name!r} is on flat ground (terrain.kind = {task.terrain.kind!r})")

@@ -6,16 +6,14 @@ continues the run (a second Ctrl-C stops at once); the exit code is 128 + the si
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import os
 import sys
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
-import torch
-
-from locomotion.algos import ALGORITHMS as OFF_POLICY
 from locomotion.cli.common import (
     add_eager_option,
     add_env_options,
@@ -26,17 +24,15 @@ from locomotion.cli.common import (
     positive,
     positive_float,
 )
-from locomotion.cli.runs import command, resumed_run
-from locomotion.config import load_task, read_config
-from locomotion.env.managers import check_terms
+from locomotion.config import AlgoConfig
 from locomotion.errors import UserInputError
-from locomotion.train.distributed import rank_device, ranks
-from locomotion.train.interrupt import Interrupted
-from locomotion.train.run_dir import has_checkpoint
-from locomotion.train.runner import TrainRequest, train
+from locomotion.train.wandb_sink import LOGGERS, LoggerSettings, new_wandb_id
+
+if TYPE_CHECKING:
+    from locomotion.train.runner import TrainRequest
 
 DEFAULT_ITERATIONS = 1000
-ALGORITHMS = ("ppo", *OFF_POLICY)
+ALGORITHMS = tuple(f.name for f in dataclasses.fields(AlgoConfig))  # ppo, sac, td3
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -44,8 +40,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "train",
         help="train a policy with PPO (rsl_rl), SAC or TD3",
         formatter_class=formatter(),
-        description="Train a velocity-tracking policy. Checkpoints, logs (TensorBoard and metrics.csv) "
-        "and the resolved config go to the run directory.",
+        description="Train a velocity-tracking policy. Checkpoints, logs (metrics.csv, and TensorBoard "
+        "or W&B) and the resolved config go to the run directory. Every task key that --set accepts, "
+        "with its type, default and range: `locomotion config TASK`.",
     )
     p.add_argument("task", nargs="?", help="bundled task name (see `locomotion list`) or task .toml path")
     add_env_options(p, "parallel envs (default: 4096 on CUDA, 64 on CPU)")
@@ -77,6 +74,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "the repositories the code runs from (off by default: a shared run folder would hold them)",
     )
     p.add_argument(
+        "--logger",
+        choices=LOGGERS,
+        help="where scalars go besides metrics.csv (default: tensorboard; a resumed run keeps its own); "
+        "wandb needs `pip install 'locomotion[wandb]'` and `wandb login`, or WANDB_MODE=offline",
+    )
+    p.add_argument("--wandb-project", help="W&B project (default: locomotion)")
+    p.add_argument("--wandb-entity", help="W&B entity, a user or team (default: the account's default)")
+    p.add_argument(
+        "--wandb-checkpoints", action="store_true", help="upload every checkpoint to W&B as an artifact"
+    )
+    p.add_argument(
         "--gpus",
         type=positive,
         metavar="K",
@@ -86,6 +94,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    from locomotion.cli.runs import command
+    from locomotion.config import load_task
+    from locomotion.env.managers import check_terms
+    from locomotion.train.distributed import rank_device, ranks
+    from locomotion.train.interrupt import Interrupted
+    from locomotion.train.run_dir import has_checkpoint
+    from locomotion.train.runner import TrainRequest, train
+
     if args.gpus and args.gpus > 1 and not ranks().distributed:
         _launch_torchrun(args)
     if args.resume is not None:
@@ -95,6 +111,7 @@ def run(args: argparse.Namespace) -> None:
             raise UserInputError("Give a TASK to train, or --resume RUN_DIR")
         task = load_task(args.task, tuple(args.overrides))
         check_terms(task)  # before the run dir is made
+        logging = _logger_settings(args)
         device, num_envs = device_and_envs(args)
         device = rank_device(device)
         run_dir = args.run_dir or _default_run_dir(task.name)
@@ -115,6 +132,7 @@ def run(args: argparse.Namespace) -> None:
             algo=algo,
             graph=not args.eager,
             log_git_diff=args.log_git_diff,
+            logging=logging,
         )
     where = ranks()
     if where.is_main:
@@ -147,6 +165,8 @@ def run(args: argparse.Namespace) -> None:
 def _launch_torchrun(args: argparse.Namespace) -> NoReturn:
     """Replace this process by torchrun running the same command on `--gpus` processes. The run
     directory is fixed here, so that every rank agrees on it."""
+    import torch
+
     if args.device == "cpu":
         raise UserInputError("--gpus trains on GPUs; drop --device cpu (or run torchrun yourself)")
     available = torch.cuda.device_count()
@@ -158,6 +178,8 @@ def _launch_torchrun(args: argparse.Namespace) -> NoReturn:
     i = next(k for k, a in enumerate(argv) if a == "--gpus" or a.startswith("--gpus="))
     del argv[i : i + (1 if "=" in argv[i] else 2)]
     if args.resume is None and args.run_dir is None:
+        from locomotion.config import load_task
+
         if args.task is None:
             raise UserInputError("Give a TASK to train, or --resume RUN_DIR")
         argv += ["--run-dir", str(_default_run_dir(load_task(args.task, tuple(args.overrides)).name))]
@@ -176,7 +198,28 @@ def _default_run_dir(task_name: str) -> Path:
     return Path("runs") / task_name / datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
 
 
+def _logger_settings(args: argparse.Namespace) -> LoggerSettings:
+    """A new run's logging, from --logger and --wandb-*."""
+    wandb_options = [o for o in ("wandb_project", "wandb_entity", "wandb_checkpoints") if getattr(args, o)]
+    if args.logger != "wandb" and wandb_options:
+        raise UserInputError(f"--{wandb_options[0].replace('_', '-')} needs --logger wandb")
+    if args.logger != "wandb":
+        return LoggerSettings()
+    return LoggerSettings(
+        logger="wandb",
+        wandb_project=args.wandb_project or LoggerSettings.wandb_project,
+        wandb_entity=args.wandb_entity,
+        wandb_checkpoints=args.wandb_checkpoints,
+        wandb_id=new_wandb_id(),
+    )
+
+
 def _resume_request(args: argparse.Namespace) -> TrainRequest:
+    from locomotion.cli.runs import resumed_run
+    from locomotion.config import read_config
+    from locomotion.train.distributed import rank_device
+    from locomotion.train.runner import TrainRequest
+
     run_dir = resumed_run(args.resume)
     if not (run_dir / "config.json").is_file():
         raise UserInputError(f"--resume {run_dir}: not a run directory (no config.json)")
@@ -193,6 +236,11 @@ def _resume_request(args: argparse.Namespace) -> TrainRequest:
     algo = info.get("algo", "ppo")
     if args.algo is not None and args.algo != algo:
         raise UserInputError(f"--resume {run_dir} is a {algo} run, not {args.algo}")
+    if args.logger or args.wandb_project or args.wandb_entity or args.wandb_checkpoints:
+        raise UserInputError(
+            f"--resume {run_dir} logs as its run.json says; drop --logger and --wandb-* options"
+        )
+    logging = LoggerSettings(**info.get("logging", {}))
     device, default_envs = device_and_envs(args)
     device = rank_device(device)
     num_envs = args.num_envs or info.get("num_envs", default_envs)
@@ -209,6 +257,7 @@ def _resume_request(args: argparse.Namespace) -> TrainRequest:
         algo=algo,
         graph=not args.eager,
         log_git_diff=args.log_git_diff,
+        logging=logging,
     )
 
 

@@ -12,7 +12,7 @@ import torch
 
 from locomotion.config import TaskConfig, for_play
 from locomotion.env.env import LocomotionEnv
-from locomotion.policy import Policy, load_policy
+from locomotion.policy import Policy, policy_for
 from locomotion.rollout import Frame, Recorder, env_frame
 from locomotion.viewer.live import LiveViewer
 from locomotion.viewer.server import check_bindable, start_server
@@ -59,10 +59,16 @@ class EnvSource:
 
 
 def watch(
-    task: TaskConfig, checkpoint: Path, num_envs: int, device: str, host: str, port: int, record: Path | None
+    task: TaskConfig,
+    checkpoint: Path | str,
+    num_envs: int,
+    device: str,
+    host: str,
+    port: int,
+    record: Path | None,
 ) -> None:
-    """Serve the live viewer of `checkpoint`'s policy in `num_envs` play envs until Ctrl-C; then write
-    what was watched to `record`, when given."""
+    """Serve the live viewer of `checkpoint`'s policy (or a `NO_NETWORK` one) in `num_envs` play envs
+    until Ctrl-C; then write what was watched to `record`, when given."""
     check_bindable(host, port)  # before the env is built: a busy port fails at once
     if device == "cpu":
         # Small MLP batches on a few cores: torch's intra-op threads contend with Warp's and make a
@@ -70,7 +76,7 @@ def watch(
         torch.set_num_threads(1)
     env = LocomotionEnv(for_play(task), num_envs, device=device, seed=0)
     recorder = Recorder(env, str(checkpoint)) if record else None
-    source = EnvSource(env, load_policy(checkpoint, env), recorder)
+    source = EnvSource(env, policy_for(checkpoint, env), recorder)
     server = start_server(host, port)
     try:
         print(f"play {task.name}  checkpoint {checkpoint}  robots {num_envs}")

@@ -124,3 +124,36 @@ def test_export_onnx_matches_the_torch_policy(trained_run, tmp_path):
     program = torch.export.load(tmp_path / "policy.pt2", extra_files=extra)
     assert read_spec(extra["policy.json"]) == spec
     np.testing.assert_allclose(program.module()(obs).detach().numpy(), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_bench_with_zero_actions_names_the_device_it_picked():
+    result = run_cli("bench", "--robot", "go1", "--num-envs", "2", "--steps", "3", "--policy", "zero")
+    assert result.returncode == 0, result.stderr
+    assert "policy zero" in result.stdout and "env steps/s" in result.stdout
+    device = "cuda:0" if torch.cuda.is_available() else "cpu"
+    assert f"note: running on {device}: " in result.stderr  # one line of ours: --device was left out
+    assert "Warp CUDA warning" not in result.stderr  # Warp's, on a machine without a CUDA driver
+
+
+def test_play_zero_holds_the_default_pose_and_random_does_not(tmp_path):
+    joints = {}
+    for policy in ("zero", "random"):
+        out = tmp_path / f"{policy}.npz"
+        result = run_cli(
+            *("play", "go1-flat", "--policy", policy, "--device", "cpu", "--num-envs", "2"),
+            *("--steps", "25", "--record", out),
+        )
+        assert result.returncode == 0, result.stderr
+        assert f"policy {policy}" in result.stdout
+        rollout = Rollout.load(out)
+        assert rollout.checkpoint == policy
+        joints[policy] = rollout.qpos[:, :, 7:]  # [T, R, 12] joint angles
+    default = joints["zero"][0]
+    zero, random = (np.abs(joints[p] - default).mean() for p in ("zero", "random"))
+    assert np.abs(joints["zero"] - default).max() < 0.3  # PD holds the pose, the knees sagging a little
+    assert random > 2 * zero
+
+
+def test_play_policy_refuses_a_checkpoint(trained_run):
+    result = run_cli("play", "go1-flat", "--policy", "zero", "--checkpoint", trained_run / "model_1.pt")
+    assert result.returncode == 2 and "--policy zero runs no checkpoint" in result.stderr

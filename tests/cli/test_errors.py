@@ -15,9 +15,9 @@ import pytest
 import torch
 
 from locomotion.cli import EXIT_BROKEN_PIPE, build_parser, main
-from locomotion.errors import UserInputError
+from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.train.checkpoint import load_checkpoint
-from locomotion.train.logger import LearnerDiverged, ProgressLogger
+from locomotion.train.logger import ProgressLogger
 from tests.conftest import run_cli
 
 

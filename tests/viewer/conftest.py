@@ -92,7 +92,9 @@ def recording(tmp_path_factory) -> Path:
     """40 steps of 2 go1-flat robots under the bundled policy, recorded by `play` itself."""
     path = tmp_path_factory.mktemp("rollouts") / "gait.npz"
     task = load_task("go1-flat")
-    play(task, bundled_policy(task.name), num_envs=2, steps=40, device="cpu", record=path)
+    _, rollout = play(task, bundled_policy(task.name), num_envs=2, steps=40, device="cpu", record=True)
+    assert rollout is not None
+    rollout.save(path)
     return path
 
 
