@@ -148,10 +148,10 @@ def test_play_zero_holds_the_default_pose_and_random_does_not(tmp_path):
         rollout = Rollout.load(out)
         assert rollout.checkpoint == policy
         joints[policy] = rollout.qpos[:, :, 7:]  # [T, R, 12] joint angles
-    default = joints["zero"][0]
-    zero, random = (np.abs(joints[p] - default).mean() for p in ("zero", "random"))
-    assert np.abs(joints["zero"] - default).max() < 0.3  # PD holds the pose, the knees sagging a little
-    assert random > 2 * zero
+    assert np.abs(joints["zero"] - joints["zero"][0]).max() < 0.3  # the pose held, the knees sag a little
+    # rad per step once settled (after 0.2 s): zero stays still (0.003 measured), random jitters (0.04)
+    motion = {p: np.abs(np.diff(j[10:], axis=0)).mean() for p, j in joints.items()}
+    assert motion["zero"] < 0.01 < motion["random"]
 
 
 def test_play_policy_refuses_a_checkpoint(trained_run):
