@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from locomotion.ablate import Ablation, parse_vary, run_ablation
-from locomotion.algos import ALGORITHMS
 from locomotion.cli.common import (
     add_env_options,
     add_overrides,
@@ -17,8 +15,7 @@ from locomotion.cli.common import (
     positive,
     positive_float,
 )
-from locomotion.config import load_task
-from locomotion.train.interrupt import Interrupted
+from locomotion.cli.train import ALGORITHMS
 
 DEFAULT_ITERATIONS = 500
 
@@ -35,7 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("task", help="bundled task name or task .toml path")
     p.add_argument("--vary", required=True, metavar="KEY=V1,V2", help="the config key and its values")
     p.add_argument("--seeds", type=positive, default=1, help="seeds per variant")
-    p.add_argument("--algo", choices=("ppo", *ALGORITHMS), default="ppo", help="the algorithm of every run")
+    p.add_argument("--algo", choices=ALGORITHMS, default="ppo", help="the algorithm of every run")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument(
         "--iterations", type=positive, help=f"training iterations per run (default: {DEFAULT_ITERATIONS})"
@@ -48,6 +45,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    from locomotion.ablate import Ablation, parse_vary, run_ablation
+    from locomotion.config import load_task
+    from locomotion.train.interrupt import Interrupted
+
     key, values = parse_vary(args.vary)
     task = load_task(args.task)
     device, num_envs = device_and_envs(args)
