@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco_warp as mjw
 import pytest
 import torch
 
@@ -32,6 +33,8 @@ def test_every_task_resets_and_steps(task_name):
             assert obs.shape == (NUM_ENVS, dims[group]) and torch.isfinite(obs).all(), group
         assert result.reward.shape == (NUM_ENVS,) and torch.isfinite(result.reward).all()
         assert result.terminated.dtype == torch.bool and result.truncated.dtype == torch.bool
+        # Faulted worlds are reset with finite, zeroed values: only the count shows that none was.
+        assert env.read_log()["Perf/nan_resets"] == 0, task_name
         assert env.num_actions == len(env.sim.scene.joints.names)
 
 
@@ -97,16 +100,30 @@ def test_timeout_truncates_and_fall_terminates(go1_env):
     assert env.read_log().keys().isdisjoint(log.keys() - {"Perf/nan_resets"})  # read once
 
 
-def test_faulted_world_is_reset_counted_and_never_learned_from(go1_env):
+def _nan(env: LocomotionEnv) -> None:
+    env.sim.qvel[2, 8] = float("nan")
+
+
+def _overflow(env: LocomotionEnv) -> None:
+    # As the solver marks a world whose constraint rows overflowed (`d.overflow`, a per-world bitmask;
+    # tests/sim/test_batched.py makes a real one).
+    env.sim._overflow[2] = int(mjw.OverflowType.NEFC)
+
+
+@pytest.mark.parametrize("fault", [_nan, _overflow], ids=["nan", "overflow"])
+def test_faulted_world_is_reset_counted_and_never_learned_from(go1_env, fault):
     env = go1_env
     env.reset()
-    env.sim.qvel[2, 8] = float("nan")
+    env.step(torch.zeros(NUM_ENVS, env.num_actions))
+    fault(env)
     before = int(env.nan_resets)
     result = env.step(torch.zeros(NUM_ENVS, env.num_actions))
-    assert result.truncated[2] and not result.terminated[2]  # bootstrapped, not a fall
-    assert result.reward[2] == 0.0
+    assert result.truncated.tolist() == [False, False, True, False]  # bootstrapped, not a fall
+    assert not result.terminated.any()
+    assert result.reward[2] == 0.0 and (env.rewards.last[2] == 0).all()
+    assert env.episode_length.tolist() == [2, 2, 0, 2]  # world 2 started again
     assert all(torch.isfinite(obs).all() for obs in result.obs.values())
-    assert torch.isfinite(env.sim.qpos).all()
+    assert torch.isfinite(env.sim.qpos).all() and not env.sim.faults().any()
     assert env.read_log()["Perf/nan_resets"] == before + 1
 
 
@@ -120,3 +137,47 @@ def test_held_commands_stay_until_released(go1_env):
     torch.testing.assert_close(env.commands.value, torch.tensor([[0.7, 0.0, 0.2]] * NUM_ENVS))
     env.commands.release(everyone)
     assert not env.commands.held.any()
+
+
+def test_go1_flat_sums_its_terms_times_dt_and_clips_the_total_at_zero(go1_env):
+    env = go1_env
+    env.reset()
+    qvel = torch.zeros_like(env.sim.qvel)
+    qvel[0, 2] = 3.0  # env 0 thrown upward at 3 m/s
+    env.sim.reset(torch.tensor([True, False, False, False]), env.sim.qpos.clone(), qvel)
+    result = env.step(torch.zeros(NUM_ENVS, env.num_actions))
+    # lin_vel_z: weight −2 per second, times v_z² and dt = 0.02 s
+    v_z = env.state.base_lin_vel[0, 2]
+    lin_vel_z = env.rewards.last[0, env.rewards.names.index("lin_vel_z")]
+    torch.testing.assert_close(lin_vel_z, -2.0 * v_z**2 * 0.02)
+    # ≈ −0.3, against at most (1.5 + 0.75 + 0.25 · air time) · 0.02 ≈ 0.05 of the positive terms
+    assert env.rewards.last[0].sum() < -0.2 and v_z > 2.5
+    assert env.cfg.only_positive_rewards and result.reward[0] == 0.0
+    torch.testing.assert_close(result.reward[1:], env.rewards.last[1:].sum(dim=1).clamp(min=0))
+
+
+def test_the_terrain_curriculum_judges_the_distance_from_each_spawn_tile():
+    env = LocomotionEnv(for_play(load_task("go1-rough")), NUM_ENVS, device="cpu")
+    curriculum = env.terrain_curriculum
+    curriculum.level.fill_(3)
+    env.reset()  # every robot on its column's level-3 tile: centres ((c + 0.5) 8 m, 3.5 · 8 m)
+    torch.testing.assert_close(
+        env.origins[:, :2], torch.tensor([[4.0, 28.0], [12.0, 28.0], [20.0, 28.0], [28.0, 28.0]])
+    )
+    # Robots 5 m, 1 m, 3 m and 4.5 m from their tile's centre, commanded 0.5, 0.5, 0 and 1 m/s for 20 s
+    offsets = torch.tensor([[5.0, 0.0], [0.0, 1.0], [-3.0, 0.0], [0.0, -4.5]])
+    qpos = env.sim.qpos.clone()
+    qpos[:, :2] = env.origins[:, :2] + offsets
+    env.sim.reset(torch.ones(NUM_ENVS, dtype=torch.bool), qpos)
+    env.commands.value.copy_(
+        torch.tensor([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    )
+    env.episode_length.fill_(100)  # the episodes ran
+    env.reset()
+    # Past half a tile (4 m): up. 1 m of 10 commanded: down. 3 m of 0: stays. 4.5 m: up.
+    assert curriculum.level.tolist() == [4, 2, 3, 4]
+    # and each robot starts its next episode on its new tile
+    torch.testing.assert_close(
+        env.origins[:, :2], torch.tensor([[4.0, 36.0], [12.0, 20.0], [20.0, 28.0], [28.0, 36.0]])
+    )
+    torch.testing.assert_close(env.sim.qpos[:, :2], env.origins[:, :2])

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import math
+from types import SimpleNamespace
+
+import numpy as np
 import torch
 
 from locomotion.config import for_play, load_task
 from locomotion.env.env import LocomotionEnv
+from locomotion.env.observations import height_scan
+from locomotion.terrain.heightmap import HeightMap
 
 N = 4
 
@@ -54,3 +60,23 @@ def test_action_delay_holds_targets_back():
     torch.testing.assert_close(targets[0], default.expand(N, -1))
     torch.testing.assert_close(targets[1], default.expand(N, -1))
     torch.testing.assert_close(targets[2], (default + env.sim.scene.robot.action_scale * 1.0).expand(N, -1))
+
+
+def test_height_scan_points_turn_with_the_base_yaw_on_a_slope():
+    # Ground h(x, y) = 0.5 x + 0.2 y, sampled every 0.1 m from (−1, −1): bilinear is exact on it.
+    x, y = np.meshgrid(np.arange(31) * 0.1 - 1, np.arange(31) * 0.1 - 1)  # [row = y, col = x]
+    ground = HeightMap(SimpleNamespace(heights=0.5 * x + 0.2 * y, origin=(-1.0, -1.0), resolution=0.1), "cpu")
+    yaws = torch.tensor([0.0, math.pi / 2])
+    zero = torch.zeros(2)
+    state = SimpleNamespace(
+        base_pos=torch.tensor([[0.0, 0.0, 1.0], [1.0, 0.5, 2.0]]),
+        base_quat=torch.stack([torch.cos(yaws / 2), zero, zero, torch.sin(yaws / 2)], dim=1),
+    )
+    env = SimpleNamespace(state=state, device="cpu", ground_height=ground.sample)
+    term = height_scan(env, size=(0.4, 0.2), resolution=0.2)
+    # Points p (forward, left) = (−0.2, −0.1), (−0.2, 0.1), (0, −0.1), (0, 0.1), (0.2, −0.1), (0.2, 0.1).
+    # Env 0 faces +x: world = p, scan = 1 − h(p): e.g. (0.2, −0.1) → 1 − (0.1 − 0.02) = 0.92.
+    # Env 1 faces +y: world = (1, 0.5) + (−p_y, p_x), scan = 2 − h: e.g. (0.2, −0.1) → (1.1, 0.7),
+    # h = 0.55 + 0.14 = 0.69, scan 1.31 (a frame turned the other way would give (0.9, 0.3): 1.49).
+    expected = torch.tensor([[1.12, 1.08, 1.02, 0.98, 0.92, 0.88], [1.39, 1.49, 1.35, 1.45, 1.31, 1.41]])
+    torch.testing.assert_close(term(env), expected)

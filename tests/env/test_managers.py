@@ -1,0 +1,117 @@
+"""The managers against hand-computed values on crafted states: the weighted reward with its dt and
+its clip at zero, the episode sums, the observation noise, scale and clip, and the terminations."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+import torch
+
+from locomotion.config import ObsGroupConfig, ObsTermConfig, RewardTermConfig, TerminationTermConfig
+from locomotion.env.managers import ObservationManager, RewardManager, TerminationManager
+
+
+def crafted(n: int = 2, **state) -> SimpleNamespace:
+    """An env with n envs, a policy step of 0.02 s and just the state the terms below read."""
+    defaults = {
+        "base_lin_vel": torch.zeros(n, 3),
+        "base_ang_vel": torch.zeros(n, 3),
+        "fall_contact": torch.zeros(n, 2, dtype=torch.bool),
+        "base_quat": torch.tensor([[1.0, 0.0, 0.0, 0.0]] * n),
+    }
+    commands = state.pop("commands", torch.zeros(n, 3))
+    return SimpleNamespace(
+        state=SimpleNamespace(**(defaults | state)),
+        commands=SimpleNamespace(value=commands),
+        step_dt=0.02,
+        num_envs=n,
+        device="cpu",
+    )
+
+
+# Env 0 rises at 0.3 m/s, env 1 at 2 m/s: lin_vel_z = v_z² = 0.09 and 4.0.
+RISING = torch.tensor([[0.0, 0.0, 0.3], [0.0, 0.0, 2.0]])
+TERMS = {"alive": RewardTermConfig(weight=2.0), "lin_vel_z": RewardTermConfig(weight=-1.0)}
+
+
+def test_reward_is_the_weighted_sum_times_dt():
+    env = crafted(base_lin_vel=RISING)
+    manager = RewardManager(TERMS, env, only_positive=False)
+    reward = manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
+    # r = Σ w f dt: alive 2 · 1 · 0.02 = 0.04; lin_vel_z −1 · (0.09, 4.0) · 0.02 = (−0.0018, −0.08)
+    torch.testing.assert_close(manager.last, torch.tensor([[0.04, -0.0018], [0.04, -0.08]]))
+    torch.testing.assert_close(reward, torch.tensor([0.0382, -0.04]))
+
+
+def test_only_positive_rewards_clip_the_total_at_zero_not_the_terms():
+    env = crafted(base_lin_vel=RISING)
+    manager = RewardManager(TERMS, env, only_positive=True)
+    reward = manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
+    # (0.0382, −0.04) → (0.0382, 0); the terms and their sums keep their signs for the logs
+    torch.testing.assert_close(reward, torch.tensor([0.0382, 0.0]))
+    torch.testing.assert_close(manager.episode_sums, torch.tensor([[0.04, -0.0018], [0.04, -0.08]]))
+
+
+def test_episode_sums_add_up_close_and_skip_faulted_worlds():
+    env = crafted(base_lin_vel=RISING)
+    manager = RewardManager(TERMS, env, only_positive=True)
+    everyone = torch.ones(2, dtype=torch.bool)
+    for _ in range(3):
+        manager.compute(env, valid=everyone)
+    # A faulted env 1 gets 0 and adds nothing to its sums.
+    reward = manager.compute(env, valid=torch.tensor([True, False]))
+    torch.testing.assert_close(reward, torch.tensor([0.0382, 0.0]))
+    assert (manager.last[1] == 0).all()
+    # After 4 steps env 0 holds 4 × (0.04, −0.0018); env 1 after 3: 3 × (0.04, −0.08).
+    closed = manager.reset(torch.tensor([False, True]))
+    torch.testing.assert_close(closed, torch.tensor([0.12, -0.24]))
+    torch.testing.assert_close(manager.episode_sums, torch.tensor([[0.16, -0.0072], [0.0, 0.0]]))
+
+
+def _observations(term: ObsTermConfig, env: SimpleNamespace, noise: bool = True) -> ObservationManager:
+    group = ObsGroupConfig(terms={"velocity_commands": term}, noise=noise)
+    return ObservationManager({"policy": group}, env, torch.Generator().manual_seed(0))
+
+
+def test_observations_are_scaled_then_clipped():
+    env = crafted(commands=torch.tensor([[0.5, 1.0, -3.0], [0.1, -0.7, 0.0]]))
+    obs = _observations(ObsTermConfig(scale=2.0, clip=1.5), env).compute(env)["policy"]
+    # 2 · (0.5, 1.0, −3.0) = (1.0, 2.0, −6.0), clipped to ±1.5; 2 · (0.1, −0.7, 0) = (0.2, −1.4, 0)
+    torch.testing.assert_close(obs, torch.tensor([[1.0, 1.5, -1.5], [0.2, -1.4, 0.0]]))
+
+
+def test_observation_noise_is_uniform_in_plus_minus_noise_before_the_scale():
+    n = 2000
+    env = crafted(n, commands=torch.zeros(n, 3))
+    manager = _observations(ObsTermConfig(scale=0.25, noise=0.2), env)
+    # obs = 0.25 (0 + u), u ~ U(−0.2, 0.2): within ±0.05, mean 0, std 0.05/√3 = 0.0289
+    obs = manager.compute(env)["policy"]
+    assert obs.abs().max() <= 0.05 + 1e-7
+    assert obs.abs().max() > 0.0499  # 6000 draws reach the ends of the range
+    assert abs(obs.mean().item()) < 0.002
+    assert obs.std().item() == pytest.approx(0.05 / 3**0.5, rel=0.03)
+    # Each draw is new: two observations of the same state differ everywhere.
+    assert (manager.compute(env)["policy"] != obs).all()
+    # With the group's noise off the same term is exact.
+    assert (
+        _observations(ObsTermConfig(scale=0.25, noise=0.2), env, noise=False).compute(env)["policy"] == 0
+    ).all()
+
+
+def test_terminations_or_their_terms_and_remember_which_fired():
+    env = crafted(3, fall_contact=torch.tensor([[False, True], [False, False], [False, False]]))
+    tilted = torch.tensor([0.0, 1.2, 0.0])  # rad about x; bad_orientation's limit is 1.0
+    env.state.base_quat = torch.stack(
+        [torch.cos(tilted / 2), torch.sin(tilted / 2), torch.zeros(3), torch.zeros(3)], dim=1
+    )
+    terms = {
+        "fall_contact": TerminationTermConfig(),
+        "bad_orientation": TerminationTermConfig({"limit": 1.0}),
+    }
+    manager = TerminationManager(terms, env)
+    assert manager.compute(env).tolist() == [True, True, False]
+    assert manager.last.tolist() == [[True, False], [False, True], [False, False]]
+    # Closing envs 0 and 2 counts env 0's fall once; env 1's stays until its episode closes.
+    assert manager.reset(torch.tensor([True, False, True])).tolist() == [1, 0]
+    assert manager.last.tolist() == [[False, False], [False, True], [False, False]]
