@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from locomotion.errors import UserInputError
+from locomotion.sim import batched
 from locomotion.sim.batched import BatchedSim
 
 NUM_WORLDS = 4
@@ -122,6 +123,23 @@ def test_faults_flag_non_finite_worlds(go1_scene, device):
     sim.qvel[1, 7] = float("nan")
     sim.step()
     assert sim.faults().tolist() == [False, True, False]
+
+
+def test_faults_flag_worlds_whose_constraint_rows_overflowed_until_their_reset(
+    go1_scene, device, monkeypatch
+):
+    # Room for 20 constraint rows a world: a Go1 in the air has 12 (joint limits), one standing 28.
+    sizes = batched.buffer_sizes
+    monkeypatch.setattr(batched, "buffer_sizes", lambda mjm, model: (sizes(mjm, model)[0], 20))
+    sim = BatchedSim(go1_scene, 3, device=device)
+    home = torch.tensor(go1_scene.home_qpos, dtype=torch.float32, device=device).repeat(3, 1)
+    home[0, 2] += 1.0  # world 0 starts 1 m up
+    sim.reset(torch.ones(3, dtype=torch.bool, device=device), home)
+    sim.step()
+    assert sim.faults().tolist() == [False, True, True]  # finite, but the standing ones overflowed
+    assert torch.isfinite(sim.qpos).all()
+    sim.reset(torch.tensor([False, True, False], device=device), home)
+    assert sim.faults().tolist() == [False, False, True]  # a reset clears the world's flag
 
 
 def test_invalid_sizes_are_rejected(go1_scene):

@@ -35,6 +35,29 @@ def test_delay_is_drawn_per_env_at_reset():
     assert set(delays.tolist()) == {0.0, 1.0, 2.0, 3.0}
 
 
+def test_without_a_delay_range_targets_follow_the_action_even_after_resets():
+    targets = JointTargets(torch.zeros(1), action_scale=1.0, num_envs=64)
+    targets.reset(torch.ones(64, dtype=torch.bool))
+    assert (targets(torch.full((64, 1), 2.0)) == 2.0).all()
+    assert (targets(torch.full((64, 1), 3.0)) == 3.0).all()
+
+
+def test_a_delay_of_one_step_returns_the_previous_action():
+    targets = JointTargets(torch.zeros(1), action_scale=1.0, num_envs=1, min_delay=1, max_delay=1)
+    assert [targets(torch.tensor([[float(t)]])).item() for t in range(1, 4)] == [0.0, 1.0, 2.0]
+
+
+def test_delays_come_from_the_generator_given():
+    def delays(generator: torch.Generator) -> list[float]:
+        targets = JointTargets(torch.zeros(1), 1.0, num_envs=32, max_delay=3, generator=generator)
+        targets.reset(torch.ones(32, dtype=torch.bool))
+        torch.rand(100)  # the global generator moves on in between: it must not matter
+        return [targets(torch.full((32, 1), float(t)))[:, 0].tolist() for t in range(1, 5)][-1]
+
+    assert delays(torch.Generator().manual_seed(7)) == delays(torch.Generator().manual_seed(7))
+    assert delays(torch.Generator().manual_seed(7)) != delays(torch.Generator().manual_seed(8))
+
+
 def test_bad_delay_range_is_rejected():
     with pytest.raises(ValueError, match="min_delay"):
         JointTargets(torch.zeros(1), 1.0, num_envs=1, min_delay=2, max_delay=1)
