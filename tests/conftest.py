@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from locomotion import deploy
 from locomotion.config import config_from_dict, for_play
@@ -102,3 +103,35 @@ def assert_runner_matches_env(checkpoint: Path, export_dir: Path, steps: int = 1
         result = env.step(actions)
         if bool(result.terminated[0] | result.truncated[0]):
             controller.reset()  # the env started a new episode: a fresh history
+
+
+def actions_from_weights(checkpoint: dict, obs: torch.Tensor, num_actions: int) -> np.ndarray:
+    """The actor's deterministic actions [B, |A|] for flat policy observations [B, d], worked out in
+    float64 from the checkpoint's raw weights, apart from the loader that play and export share.
+
+    x̂ = (x − μ) / (σ + 0.01) (rsl_rl's normalizer, or ours with σ = √σ²), then the MLP's affine layers
+    with the task's activation between them. PPO acts with the last layer's mean; SAC and TD3 with
+    bound · tanh of its first |A| outputs.
+    """
+    weights = {k: v.double() for k, v in checkpoint["actor_state_dict"].items()}
+    task = config_from_dict(json.loads(checkpoint["meta"]["config"]))
+    algo = checkpoint["meta"]["algo"]
+    cfg = getattr(task.algo, algo)
+    x = obs.double()
+    if algo == "ppo":
+        prefix = "mlp."
+        if "obs_normalizer._mean" in weights:
+            x = (x - weights["obs_normalizer._mean"]) / (weights["obs_normalizer._std"] + 0.01)
+    else:
+        prefix = "net."
+        if "normalizer.mean" in weights:
+            x = (x - weights["normalizer.mean"]) / (weights["normalizer.var"].sqrt() + 0.01)
+    activation = {"relu": F.relu, "elu": F.elu, "silu": F.silu, "tanh": torch.tanh}[cfg.activation]
+    layers = sorted({int(key.split(".")[1]) for key in weights if key.startswith(prefix)})
+    for i, layer in enumerate(layers):
+        x = x @ weights[f"{prefix}{layer}.weight"].T + weights[f"{prefix}{layer}.bias"]
+        if i < len(layers) - 1:
+            x = activation(x)
+    if algo != "ppo":
+        x = cfg.action_bound * torch.tanh(x[:, :num_actions])
+    return x.numpy()

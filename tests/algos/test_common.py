@@ -48,18 +48,25 @@ def test_critic_loss_sums_both_critics_mean_squared_errors():
     assert critic_loss(q, y).item() == pytest.approx(5.5)
 
 
-BF16 = {"sac": SACConfig(**TINY, bf16=True), "td3": TD3Config(**TINY, bf16=True, policy_delay=1)}
+CONFIGS = {"sac": SACConfig, "td3": TD3Config}
 
 
 @pytest.mark.parametrize("name", ["sac", "td3"])
-def test_updates_under_bf16_autocast_on_the_cpu_are_finite(name, batch):
-    algo = ALGORITHMS[name](BF16[name], OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
-    before = [p.clone() for p in algo.critic.parameters()]
-    losses = algo.update(batch)
-    assert {"Loss/critic", "Loss/actor"} <= set(losses)
-    assert all(math.isfinite(v.item()) for v in losses.values())
-    assert all(p.dtype == torch.float32 for p in algo.critic.parameters())  # autocast keeps fp32 weights
-    assert any(not torch.equal(a, b) for a, b in zip(before, algo.critic.parameters(), strict=True))
+def test_updates_under_bf16_autocast_on_the_cpu_match_float32(name, batch):
+    losses = {}
+    for bf16 in (False, True):
+        torch.manual_seed(0)  # the same initial networks, then the same sampled noise
+        config = CONFIGS[name](**TINY, bf16=bf16, **({"policy_delay": 1} if name == "td3" else {}))
+        algo = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+        before = [p.clone() for p in algo.critic.parameters()]
+        losses[bf16] = algo.update(batch)
+        assert all(p.dtype == torch.float32 for p in algo.critic.parameters())  # autocast keeps fp32 weights
+        assert any(not torch.equal(a, b) for a, b in zip(before, algo.critic.parameters(), strict=True))
+    assert {"Loss/critic", "Loss/actor"} <= set(losses[True])
+    # bfloat16 keeps 8 bits of mantissa: the losses agree to about 1%, not exactly
+    for key, value in losses[False].items():
+        assert abs(losses[True][key].item() - value.item()) <= 0.01 * abs(value.item()) + 1e-3, key
+    assert losses[True]["Loss/critic"] != losses[False]["Loss/critic"]  # autocast did run in bf16
 
 
 def test_without_normalization_the_networks_read_raw_observations(batch):

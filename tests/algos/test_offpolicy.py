@@ -23,7 +23,7 @@ from locomotion.rollout import Rollout
 from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.logger import LearnerDiverged
 from locomotion.train.runner import TrainRequest, checkpoint_meta, train
-from tests.conftest import assert_runner_matches_env, run_cli
+from tests.conftest import actions_from_weights, assert_runner_matches_env, run_cli
 
 # Small networks and batches for the CPU; 4 env steps and 4 updates per iteration.
 SMALL = (
@@ -122,7 +122,17 @@ def test_eval_writes_its_report(offpolicy_run, tmp_path):
     )
     assert result.returncode == 0, result.stderr
     report = json.loads(out.read_text())
-    assert report["num_envs"] == 9 and 0 <= report["overall"]["fall_rate"] <= 1
+    assert report["num_envs"] == 9
+    # One robot per eval command (go1-flat has 9): each row fell or not, and "all" is their mean.
+    rows = report["per_command"]
+    assert [(r["vx"], r["vy"], r["wz"]) for r in rows] == [
+        tuple(c) for c in load_task("go1-flat").eval.commands
+    ]
+    assert all(r["fall_rate"] in (0.0, 1.0) for r in rows)
+    assert report["overall"]["fall_rate"] == pytest.approx(sum(r["fall_rate"] for r in rows) / 9)
+    # A robot that stood stayed up the whole 10 s; one that fell, less.
+    for r in rows:
+        assert (r["mean_episode_length_s"] == pytest.approx(10.0)) == (r["fall_rate"] == 0.0), r
 
 
 def test_export_matches_the_torch_policy(offpolicy_run, tmp_path):
@@ -137,8 +147,9 @@ def test_export_matches_the_torch_policy(offpolicy_run, tmp_path):
     sizes = {group: sum(t["size"] for t in terms) for group, terms in layout.items()}
     obs = torch.randn(5, sizes["policy"]) * 3
     groups = TensorDict({"policy": obs, "critic": torch.zeros(5, sizes["critic"])}, batch_size=[5])
-    with torch.no_grad():
-        expected = build_actor(checkpoint, groups, num_actions=12)(groups).numpy()
+    expected = actions_from_weights(checkpoint, obs, num_actions=12)
+    with torch.no_grad():  # and the loader that play and export share agrees
+        np.testing.assert_allclose(build_actor(checkpoint, groups, 12)(groups).numpy(), expected, atol=1e-5)
     bound = getattr(load_task("go1-flat").algo, algo).action_bound
     assert np.abs(expected).max() <= bound
     session = onnxruntime.InferenceSession(str(tmp_path / "policy.onnx"))

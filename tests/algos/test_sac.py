@@ -9,7 +9,15 @@ import pytest
 import torch
 from torch import nn
 
-from locomotion.algos.sac import SAC, Temperature, squashed_gaussian, temperature_loss
+from locomotion.algos.replay_buffer import Batch
+from locomotion.algos.sac import (
+    SAC,
+    Temperature,
+    actor_loss,
+    soft_td_target,
+    squashed_gaussian,
+    temperature_loss,
+)
 from locomotion.config import SACConfig
 from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
 
@@ -87,3 +95,87 @@ def test_an_update_lowers_alpha_while_the_entropy_is_above_the_target(batch):
     losses = algo.update(batch)
     assert losses["Policy/entropy"] > algo.target_entropy == -NUM_ACTIONS
     assert losses["Policy/alpha"] < 0.1
+
+
+def test_losses_by_value():
+    q = torch.tensor([[1.0, 4.0], [3.0, 2.0]])  # Q_1, Q_2 of two samples
+    log_prob = torch.tensor([0.5, -1.0])
+    # actor: mean(α log π − min_j Q_j) = mean(0.2 · 0.5 − 1, 0.2 · (−1) − 2) = mean(−0.9, −2.2) = −1.55
+    assert actor_loss(q, log_prob, torch.tensor(0.2)).item() == pytest.approx(-1.55)
+    # temperature: −mean(α (log π + H̄)) = −0.5 · mean(1 − 2, −3 − 2) = −0.5 · (−3) = 1.5
+    log_alpha = torch.tensor(math.log(0.5), requires_grad=True)
+    loss = temperature_loss(log_alpha, torch.tensor([1.0, -3.0]), target_entropy=-2.0)
+    assert loss.item() == pytest.approx(1.5)
+    loss.backward()
+    assert log_alpha.grad.item() == pytest.approx(1.5)  # d/d log α of −α · (−3): α falls, entropy is high
+    # target: r + γ(1 − d)(min_j Q'_j − α log π) = 1 + 0.9 (1 − 0.2 · 0.5) = 1.81; a termination: r alone
+    y = soft_td_target(
+        torch.tensor([1.0, 0.5]),
+        torch.tensor([1.0, 0.0]),
+        torch.tensor([0.9, 0.9]),
+        next_q=q,
+        next_log_prob=torch.tensor([0.5, 0.5]),
+        alpha=torch.tensor(0.2),
+    )
+    torch.testing.assert_close(y, torch.tensor([1.81, 0.5]))
+
+
+def _log_prob_of(algo: SAC, distribution: tuple, actions: torch.Tensor) -> torch.Tensor:
+    """log π(a|s) [B] of actions sampled from (μ, log σ), by inverting a = bound · tanh(μ + σε) for ε."""
+    mean, log_std = distribution
+    eps = (torch.atanh(actions / algo.actor.bound) - mean) / log_std.exp()
+    return squashed_gaussian(mean, log_std, eps, algo.actor.bound)[1]
+
+
+def test_the_actor_step_minimizes_alpha_log_pi_minus_the_smaller_q_and_tunes_alpha(batch):
+    algo = _sac(init_temperature=0.5)
+    algo.critic = _RecordingCritic()  # Q_1 = Σa, Q_2 = Σa + 1: the smaller is Σa
+    with torch.no_grad():
+        distribution = algo.distribution(batch.obs["policy"])  # the step then moves the actor
+    losses = algo.actor_step(batch)
+    (actions,) = algo.critic.seen
+    log_prob = _log_prob_of(algo, distribution, actions.detach())
+    # L(θ) = mean(α log π(ã|s) − min_j Q_j(s, ã)) with α = 0.5
+    expected_actor = (0.5 * log_prob - actions.sum(1)).mean()
+    # L(α) = −mean(α (log π(ã|s) + H̄)) with H̄ = −|A| = −2, on the same samples
+    expected_temperature = -(0.5 * (log_prob - NUM_ACTIONS)).mean()
+    torch.testing.assert_close(losses["Loss/actor"], expected_actor.detach(), rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(
+        losses["Loss/temperature"], expected_temperature.detach(), rtol=1e-4, atol=1e-4
+    )
+    torch.testing.assert_close(losses["Policy/entropy"], -log_prob.mean().detach(), rtol=1e-4, atol=1e-4)
+
+
+class _FixedCritic(nn.Module):
+    """Q_1, Q_2 [2, B] given, whatever the input."""
+
+    def __init__(self, q: torch.Tensor):
+        super().__init__()
+        self.q = q
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self.q
+
+
+def test_the_critic_loss_regresses_both_critics_on_the_soft_target():
+    g = torch.Generator().manual_seed(0)
+    groups = lambda: {k: torch.randn(2, d, generator=g) for k, d in OBS_DIMS.items()}  # noqa: E731
+    batch = Batch(
+        obs=groups(),
+        actions=torch.zeros(2, NUM_ACTIONS),
+        rewards=torch.tensor([1.0, 0.5]),
+        bootstrap=torch.tensor([1.0, 0.0]),
+        discount=torch.tensor([0.9, 0.9]),
+        next_obs=groups(),
+    )
+    algo = _sac(init_temperature=0.2)
+    algo.critic_target = _RecordingCritic()
+    algo.critic = _FixedCritic(torch.tensor([[1.0, 1.0], [2.0, 0.0]]))
+    loss = algo.compute_critic_loss(batch)
+    (next_actions,) = algo.critic_target.seen
+    log_prob = _log_prob_of(algo, algo.distribution(batch.next_obs["policy"]), next_actions)
+    # y = r + γ(1 − d)(Σã' − 0.2 log π(ã'|s')): the second transition ended in a fall, y = r = 0.5
+    y = torch.tensor([1.0, 0.5]) + torch.tensor([0.9, 0.0]) * (next_actions.sum(1) - 0.2 * log_prob)
+    # L = mean_b (1 − y_b)² + mean_b (Q_2 − y_b)², Q_1 = (1, 1), Q_2 = (2, 0)
+    expected = ((1 - y).square().mean() + (torch.tensor([2.0, 0.0]) - y).square().mean()).detach()
+    torch.testing.assert_close(loss, expected, rtol=1e-4, atol=1e-4)

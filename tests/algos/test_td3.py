@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-import torch
+import math
 
-from locomotion.algos.td3 import TD3, smoothed_target_action, td_target
+import pytest
+import torch
+from torch import nn
+
+from locomotion.algos.replay_buffer import Batch
+from locomotion.algos.td3 import TD3, actor_loss, smoothed_target_action, td_target
 from locomotion.config import TD3Config
 from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
 
@@ -62,3 +67,74 @@ def test_exploration_noise_scale_is_per_env_and_redrawn_at_reset():
     assert not torch.equal(actions, algo.actor(obs["policy"]))  # π(s) plus noise
     algo.explore(obs, reset=torch.tensor([True, False, False, False]))
     assert algo.noise_std[0] != first[0] and torch.equal(algo.noise_std[1:], first[1:])
+
+
+class _LinearCritic(nn.Module):
+    """Q_1(s, a) = a · (1, 2), Q_2 = Q_1 + 1, whatever s; keeps the actions it was asked about."""
+
+    def __init__(self):
+        super().__init__()
+        self.seen: list[torch.Tensor] = []
+
+    def q1(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        self.seen.append(actions)
+        return actions @ torch.tensor([1.0, 2.0])
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        q1 = self.q1(obs, actions)
+        return torch.stack([q1, q1 + 1])
+
+
+def _constant_actor(algo: TD3, actor: nn.Module, pre_tanh: list[float]) -> None:
+    """Make `actor` output bound · tanh(pre_tanh) for every observation: zero weights, that last bias."""
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.zero_()
+        actor.net[-1].bias.copy_(torch.tensor(pre_tanh))
+
+
+def _tiny_batch() -> Batch:
+    g = torch.Generator().manual_seed(0)
+    groups = lambda: {k: torch.randn(2, d, generator=g) for k, d in OBS_DIMS.items()}  # noqa: E731
+    return Batch(
+        obs=groups(),
+        actions=torch.zeros(2, NUM_ACTIONS),
+        rewards=torch.tensor([1.0, 0.5]),
+        bootstrap=torch.tensor([1.0, 0.0]),
+        discount=torch.tensor([0.9, 0.9]),
+        next_obs=groups(),
+    )
+
+
+def test_the_actor_loss_is_minus_the_mean_q1():
+    assert actor_loss(torch.tensor([1.0, 2.0, 6.0])).item() == -3.0
+    algo = _td3()
+    _constant_actor(algo, algo.actor, [0.5, -1.0])
+    algo.critic = _LinearCritic()
+    # π(s) = (tanh 0.5, −tanh 1) for both samples; L = −Q_1 = −(tanh 0.5 − 2 tanh 1) = 1.06107
+    loss = algo.compute_actor_loss(_tiny_batch())
+    assert loss.item() == pytest.approx(2 * math.tanh(1.0) - math.tanh(0.5), rel=1e-5)
+    # and the actor step moves π(s) up Q_1's gradient (1, 2): both actions grow
+    before = algo.actor(_tiny_batch().obs["policy"])
+    algo.actor_step(_tiny_batch())
+    assert (algo.actor(_tiny_batch().obs["policy"]) > before).all()
+
+
+def test_the_critic_loss_regresses_both_critics_on_the_clipped_double_q_target():
+    algo = _td3(smoothing_std=0.0)  # no smoothing noise: ã' = π'(s')
+    _constant_actor(algo, algo.actor_target, [math.atanh(0.5), math.atanh(-0.2)])  # π'(s') = (0.5, −0.2)
+    algo.critic_target = _LinearCritic()  # Q'_1 = 0.5 − 0.4 = 0.1, Q'_2 = 1.1
+    algo.critic = _FixedQ(torch.tensor([[1.0, 1.0], [2.0, 0.0]]))
+    # y = r + γ(1 − d) min_j Q'_j = (1 + 0.9 · 0.1, 0.5) = (1.09, 0.5)
+    # L = mean((1 − 1.09)², (1 − 0.5)²) + mean((2 − 1.09)², (0 − 0.5)²)
+    #   = (0.0081 + 0.25) / 2 + (0.8281 + 0.25) / 2 = 0.12905 + 0.53905 = 0.6681
+    assert algo.compute_critic_loss(_tiny_batch()).item() == pytest.approx(0.6681, rel=1e-5)
+
+
+class _FixedQ(nn.Module):
+    def __init__(self, q: torch.Tensor):
+        super().__init__()
+        self.q = q
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self.q

@@ -14,7 +14,7 @@ from locomotion.deploy import read_spec
 from locomotion.policy import build_actor
 from locomotion.rollout import Rollout
 from locomotion.train.checkpoint import load_checkpoint
-from tests.conftest import run_cli
+from tests.conftest import actions_from_weights, run_cli
 
 
 def test_train_writes_checkpoints_logs_and_config(trained_run):
@@ -113,8 +113,9 @@ def test_export_onnx_matches_the_torch_policy(trained_run, tmp_path):
     obs = torch.randn(5, spec.observations.size)
     critic_dim = sum(t["size"] for t in json.loads(checkpoint["meta"]["obs_layout"])["critic"])
     groups = TensorDict({"policy": obs, "critic": torch.zeros(5, critic_dim)}, batch_size=[5])
-    with torch.no_grad():
-        expected = build_actor(checkpoint, groups, num_actions=12)(groups).numpy()
+    expected = actions_from_weights(checkpoint, obs, num_actions=12)
+    with torch.no_grad():  # and the loader that play and export share agrees
+        np.testing.assert_allclose(build_actor(checkpoint, groups, 12)(groups).numpy(), expected, atol=1e-5)
     session = onnxruntime.InferenceSession(str(tmp_path / "policy.onnx"))
     (actions,) = session.run(["actions"], {"obs": obs.numpy()})
     np.testing.assert_allclose(actions, expected, rtol=1e-4, atol=1e-5)
