@@ -75,6 +75,10 @@ def test_without_normalization_the_networks_read_raw_observations(batch):
     )
     algo.observe({"policy": batch.obs["policy"], "critic": batch.obs["critic"]})
     assert not any("normalizer" in key for key in algo.actor.state_dict())
+    obs, critic_obs = batch.obs["policy"], batch.obs["critic"]
+    torch.testing.assert_close(algo.actor.outputs(obs), algo.actor.net(obs))
+    q1 = algo.critic.q[0](torch.cat([critic_obs, batch.actions], dim=1)).squeeze(1)
+    torch.testing.assert_close(algo.critic(critic_obs, batch.actions)[0], q1)
     assert math.isfinite(algo.update(batch)["Loss/critic"].item())
 
 

@@ -1,0 +1,61 @@
+"""Prepare tools/mutation.sh's scratch copy for mutating one module with mutmut.
+
+    python3 tools/mutation_prepare.py WORKDIR MODULE TEST...
+
+- pyproject.toml's [tool.mutmut] gets `only_mutate = [MODULE]` and the tests to select;
+- MODULE's decorated functions (`@register`, `@torch.no_grad()`) become undecorated ones followed by
+  `name = decorator(name)`, which Python defines as the same thing: mutmut skips decorated functions,
+  and the term functions are all decorated. @property, @staticmethod and @classmethod stay.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+import sys
+from pathlib import Path
+
+KEEP = {"property", "staticmethod", "classmethod"}
+
+
+def undecorate(source: str) -> str:
+    lines = source.splitlines(keepends=True)
+    edits = []  # (first decorator line, def line, last line of the body, indent, name, decorators)
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) or not node.decorator_list:
+            continue
+        names = [ast.unparse(d) for d in node.decorator_list]
+        if any(name in KEEP or name.endswith((".setter", ".getter", ".deleter")) for name in names):
+            continue
+        first = min(d.lineno for d in node.decorator_list)
+        indent = lines[node.lineno - 1][: node.col_offset]
+        edits.append((first, node.lineno, node.end_lineno, indent, node.name, names))
+    for first, def_line, end, indent, name, names in sorted(edits, reverse=True):
+        applied = name
+        for decorator in reversed(names):  # the innermost decorator applies first
+            applied = f"{decorator}({applied})"
+        lines.insert(end, f"{indent}{name} = {applied}\n")
+        del lines[first - 1 : def_line - 1]
+    return "".join(lines)
+
+
+def toml_list(items: list[str]) -> str:
+    return "[" + ", ".join(f'"{item}"' for item in items) + "]"
+
+
+def main(workdir: Path, module: str, tests: list[str]) -> None:
+    pyproject = workdir / "pyproject.toml"
+    text = pyproject.read_text()
+    text = re.sub(r"(?ms)^only_mutate = \[.*?^\]$", f"only_mutate = {toml_list([module])}", text)
+    text = re.sub(
+        r"(?m)^pytest_add_cli_args_test_selection = .*$",
+        f"pytest_add_cli_args_test_selection = {toml_list(tests)}",
+        text,
+    )
+    pyproject.write_text(text)
+    source = workdir / module
+    source.write_text(undecorate(source.read_text()))
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]), sys.argv[2], sys.argv[3:])
