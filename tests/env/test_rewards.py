@@ -126,3 +126,82 @@ def test_term_parameters_are_checked_against_the_signature():
         check_params(rewards.base_height, {"target": "high"}, "rewards.h")
     with pytest.raises(UserInputError, match=r"Missing parameter rewards.h.target"):
         check_params(rewards.base_height, {}, "rewards.h")
+
+
+def test_defaults_are_the_documented_ones():
+    env = crafted(
+        commands=torch.tensor([[1.0, 0.0, 1.0], [0.0, 0.0, 0.0]]),
+        base_lin_vel=torch.tensor([[0.5, 0.0, 0.0], [0.0, 0.0, 0.0]]),
+        base_ang_vel=torch.tensor([[0.0, 0.0, 0.5], [0.0, 0.0, 0.0]]),
+        joint_pos=torch.tensor([[0.95, 0.0], [0.0, 1.0]]),
+    )
+    # σ = 0.5: exp(−0.5² / 0.5²) = exp(−1)
+    torch.testing.assert_close(rewards.track_lin_vel_xy(env), torch.tensor([math.exp(-1.0), 1.0]))
+    torch.testing.assert_close(rewards.track_ang_vel_z(env), torch.tensor([math.exp(-1.0), 1.0]))
+    # soft_ratio 0.9: env 0's joints are 0.05 past 0.9 and 0.1 below 0.1
+    torch.testing.assert_close(rewards.joint_pos_limits(env), torch.tensor([0.15, 0.0]))
+    # command_threshold 0.1: env 1 (command 0) stands still, env 0 does not
+    torch.testing.assert_close(rewards.stand_still(env), torch.tensor([0.0, 1.0]))
+
+
+def test_height_and_standing_terms_measure_from_the_ground_and_the_default_pose():
+    env = crafted(
+        base_pos=torch.tensor([[0.0, 0.0, 0.45], [0.0, 0.0, 0.3]]),
+        joint_pos=torch.tensor([[0.2, -0.3], [0.2, -0.3]]),
+        default_joint_pos=torch.tensor([0.1, -0.1]),
+        # env 1's command is exactly at the threshold: not (near) zero
+        commands=torch.tensor([[0.0, 0.0, 0.05], [0.1, 0.0, 0.0]]),
+    )
+    env.ground_height = lambda xy: torch.full((len(xy),), 0.1)
+    # (0.45 − 0.1 − 0.3)² = 0.0025; (0.3 − 0.1 − 0.3)² = 0.01
+    torch.testing.assert_close(rewards.base_height(env, target=0.3), torch.tensor([0.0025, 0.01]))
+    # |0.2 − 0.1| + |−0.3 + 0.1| = 0.3 for env 0; env 1 is commanded to move
+    torch.testing.assert_close(rewards.stand_still(env, command_threshold=0.1), torch.tensor([0.3, 0.0]))
+
+
+def test_joint_deviation_sums_the_selected_joints_distance_from_the_default_pose():
+    env = crafted(
+        joint_pos=torch.tensor([[0.2, -0.3], [0.1, 0.5]]), default_joint_pos=torch.tensor([0.1, -0.1])
+    )
+    env.sim = SimpleNamespace(scene=SimpleNamespace(joints=SimpleNamespace(names=("hip", "knee"))))
+    knee = rewards.joint_deviation(env, joints="kn.*")
+    torch.testing.assert_close(knee(env), torch.tensor([0.2, 0.6]))  # |−0.3 + 0.1|, |0.5 + 0.1|
+    every = rewards.joint_deviation(env)  # all joints by default
+    torch.testing.assert_close(every(env), torch.tensor([0.3, 0.6]))
+    with pytest.raises(
+        UserInputError, match=r"joint_deviation: 'ankle' matches no joint; joints are \['hip', 'knee'\]"
+    ):
+        rewards.joint_deviation(env, joints="ankle")
+
+
+def test_feet_air_time_starts_each_swing_and_episode_from_zero():
+    env = crafted(commands=torch.tensor([[1.0, 0.0, 0.0], [0.1, 0.0, 0.0]]))
+    term = rewards.feet_air_time(env)  # threshold 0.4 s, command threshold 0.1
+
+    def swing(steps: int) -> torch.Tensor:
+        """Foot 0 of both envs in the air for `steps` steps, then down: the reward of the landing."""
+        for _ in range(steps):
+            env.state.foot_contact = torch.tensor([[False, True], [False, True]])
+            assert (term(env) == 0).all()
+        env.state.foot_contact = torch.ones(2, 2, dtype=torch.bool)
+        return term(env)
+
+    # 24 steps in the air and the landing's: 0.5 − 0.4 = 0.1; env 1's command is at the threshold: 0
+    torch.testing.assert_close(swing(24), torch.tensor([0.1, 0.0]))
+    torch.testing.assert_close(swing(29), torch.tensor([0.2, 0.0]))  # the second swing counts alone
+    term.reset(torch.tensor([True, False]))
+    torch.testing.assert_close(swing(24), torch.tensor([0.1, 0.0]))  # so does a new episode's first
+
+
+def test_tracking_width_and_action_rate_on_values_where_the_forms_differ():
+    env = crafted(
+        commands=torch.tensor([[1.0, 0.0, 1.0], [0.0, 0.0, 0.0]]),
+        base_lin_vel=torch.tensor([[0.75, 0.0, 0.0], [0.0, 0.0, 0.0]]),
+        base_ang_vel=torch.tensor([[0.0, 0.0, 0.75], [0.0, 0.0, 0.0]]),
+    )
+    # σ = 0.25: exp(−0.25² / 0.25²) = exp(−1); at σ = 0.5, e / σ² = e / σ · 2 could not tell them apart
+    torch.testing.assert_close(rewards.track_lin_vel_xy(env, std=0.25), torch.tensor([math.exp(-1.0), 1.0]))
+    torch.testing.assert_close(rewards.track_ang_vel_z(env, std=0.25), torch.tensor([math.exp(-1.0), 1.0]))
+    env.actions = torch.tensor([[1.0, -1.0], [0.5, 0.5]])
+    env.last_actions = torch.tensor([[0.5, -0.5], [0.5, 0.0]])
+    torch.testing.assert_close(rewards.action_rate(env), torch.tensor([0.5, 0.25]))  # 0.5² + 0.5², 0.5²
