@@ -95,3 +95,28 @@ def test_the_actor_step_computes_the_actor_gradients_and_none_of_the_critic(name
     assert all(p.grad is None for p in algo.critic.parameters())
     for ours, expected in zip(algo.actor.parameters(), reference.actor.parameters(), strict=True):
         torch.testing.assert_close(ours.grad, expected.grad)
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_a_state_dict_restores_every_network_optimizer_and_the_update_count(name, batch):
+    config = CONFIGS[name](**TINY)
+    algo = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo.observe(batch.obs)
+    for _ in range(2):
+        algo.update(batch)
+    copy_ = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    copy_.load_state_dict(algo.state_dict())
+    assert copy_.updates == algo.updates == 2
+    for part, module in algo.checkpointed().items():
+        restored = copy_.checkpointed()[part].state_dict()
+        for key, value in module.state_dict().items():
+            if isinstance(value, torch.Tensor):
+                torch.testing.assert_close(restored[key], value, msg=f"{part}.{key}")
+    # and the restored copy takes the same next step (to float noise: torch's AdamW, loaded from its
+    # own state dict, steps about 1e-4 away from the original)
+    torch.manual_seed(0)
+    ours = algo.update(batch)
+    torch.manual_seed(0)
+    theirs = copy_.update(batch)
+    for key, value in ours.items():
+        torch.testing.assert_close(theirs[key], value, rtol=1e-3, atol=1e-4, msg=key)

@@ -179,3 +179,24 @@ def test_the_critic_loss_regresses_both_critics_on_the_soft_target():
     # L = mean_b (1 − y_b)² + mean_b (Q_2 − y_b)², Q_1 = (1, 1), Q_2 = (2, 0)
     expected = ((1 - y).square().mean() + (torch.tensor([2.0, 0.0]) - y).square().mean()).detach()
     torch.testing.assert_close(loss, expected, rtol=1e-4, atol=1e-4)
+
+
+def test_the_actor_outputs_mean_and_a_log_std_squashed_into_its_range():
+    algo = _sac(log_std_range=(-5.0, 2.0))
+    with torch.no_grad():
+        for p in algo.actor.parameters():
+            p.zero_()
+        # outputs (μ_1, μ_2, x_1, x_2) = (0.3, −0.2, 0, atanh 0.5) for every observation
+        algo.actor.net[-1].bias.copy_(torch.tensor([0.3, -0.2, 0.0, math.atanh(0.5)]))
+    mean, log_std = algo.distribution(torch.zeros(3, OBS_DIMS["policy"]))
+    torch.testing.assert_close(mean, torch.tensor([[0.3, -0.2]] * 3))
+    # log σ = −5 + 3.5 (tanh x + 1): −5 + 3.5 = −1.5 and −5 + 3.5 · 1.5 = 0.25
+    torch.testing.assert_close(log_std, torch.tensor([[-1.5, 0.25]] * 3))
+    # explore draws ã = bound · tanh(μ + σ ε): around tanh(0.3) and tanh(−0.2), σ = e^−1.5 and e^0.25
+    actions = algo.explore(
+        {"policy": torch.zeros(4000, OBS_DIMS["policy"])}, torch.ones(4000, dtype=torch.bool)
+    )
+    assert actions.abs().max() < algo.actor.bound
+    u = torch.atanh(actions)
+    torch.testing.assert_close(u.mean(0), torch.tensor([0.3, -0.2]), atol=0.05, rtol=0)
+    torch.testing.assert_close(u.std(0), torch.tensor([math.exp(-1.5), math.exp(0.25)]), atol=0.03, rtol=0)

@@ -138,3 +138,18 @@ class _FixedQ(nn.Module):
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return self.q
+
+
+def test_target_smoothing_noise_is_scaled_and_clipped_in_units_of_the_action_bound():
+    # bound 2: σ = 0.2 · 2 = 0.4, c = 0.5 · 2 = 1.0, about a target action of 0
+    algo = _td3(action_bound=2.0, smoothing_std=0.2, smoothing_clip=0.5)
+    _constant_actor(algo, algo.actor_target, [0.0, 0.0])
+    algo.critic_target = _LinearCritic()
+    n = 4000
+    g = torch.Generator().manual_seed(0)
+    groups = lambda: {k: torch.randn(n, d, generator=g) for k, d in OBS_DIMS.items()}  # noqa: E731
+    ones = torch.ones(n)
+    algo.compute_target(Batch(groups(), torch.zeros(n, NUM_ACTIONS), ones, ones, ones, groups()))
+    noise = algo.critic_target.seen[-1]
+    assert noise.abs().max() <= 1.0 and noise.abs().max() > 0.99  # 2.5 σ: some draws are clipped
+    assert noise.std().item() == pytest.approx(0.4, rel=0.05)
