@@ -3,13 +3,27 @@ its clip at zero, the episode sums, the observation noise, scale and clip, and t
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import pytest
 import torch
 
-from locomotion.config import ObsGroupConfig, ObsTermConfig, RewardTermConfig, TerminationTermConfig
-from locomotion.env.managers import ObservationManager, RewardManager, TerminationManager
+from locomotion.config import (
+    ObsGroupConfig,
+    ObsTermConfig,
+    RewardTermConfig,
+    TerminationTermConfig,
+    load_task,
+)
+from locomotion.env.managers import (
+    EpisodeLog,
+    ObservationManager,
+    RewardManager,
+    TerminationManager,
+    check_terms,
+)
+from locomotion.errors import UserInputError
 
 
 def crafted(n: int = 2, **state) -> SimpleNamespace:
@@ -115,3 +129,46 @@ def test_terminations_or_their_terms_and_remember_which_fired():
     # Closing envs 0 and 2 counts env 0's fall once; env 1's stays until its episode closes.
     assert manager.reset(torch.tensor([True, False, True])).tolist() == [1, 0]
     assert manager.last.tolist() == [[False, False], [False, True], [False, False]]
+
+
+def test_a_term_of_the_wrong_type_or_size_is_named_on_its_first_call():
+    env = crafted(base_lin_vel=RISING.double())  # lin_vel_z returns float64
+    manager = RewardManager(TERMS, env)
+    with pytest.raises(
+        TypeError, match=r"Reward term 'lin_vel_z' must return a 1-D torch.float32 tensor, got"
+    ):
+        manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
+    env = crafted(3, base_lin_vel=RISING)  # 2 rows of state for 3 envs
+    with pytest.raises(TypeError, match=r"Reward term 'lin_vel_z' returned 2 rows for 3 envs"):
+        RewardManager(TERMS, env).compute(env, valid=torch.ones(3, dtype=torch.bool))
+    env = crafted(commands=torch.zeros(2, 3, dtype=torch.float64))
+    with pytest.raises(
+        TypeError, match=r"Observation term 'velocity_commands' must return a 2-D torch.float32"
+    ):
+        _observations(ObsTermConfig(), env)
+
+
+def test_no_termination_terms_never_terminate():
+    env = crafted(3)
+    assert TerminationManager({}, env).compute(env).tolist() == [False, False, False]
+
+
+def test_the_episode_log_reads_means_over_the_episodes_ended_since_the_last_read():
+    log = EpisodeLog(["Episode_Reward/a", "Episode_Termination/b"], "cpu")
+    log.add(torch.tensor([3.0, 1.0]), torch.tensor(2.0))  # two episodes ended, one by b
+    log.add(torch.tensor([1.0, 0.0]), torch.tensor(2.0))
+    assert log.read() == {"Episode_Reward/a": 1.0, "Episode_Termination/b": 0.25}
+    assert log.read() == {}  # none since
+
+
+def test_unknown_terms_and_parameters_are_named_before_an_env_is_built():
+    task = load_task("go1-flat")
+    typo = dataclasses.replace(task, rewards={**task.rewards, "lin_vel_zz": RewardTermConfig(weight=-1.0)})
+    with pytest.raises(UserInputError, match=r"Unknown reward term 'lin_vel_zz'. Did you mean 'lin_vel_z'\?"):
+        check_terms(typo)
+    bad = dataclasses.replace(task, terminations={"bad_orientation": TerminationTermConfig({"limt": 1.0})})
+    with pytest.raises(UserInputError, match=r"Unknown parameter 'terminations.bad_orientation.limt'"):
+        check_terms(bad)
+    group = dataclasses.replace(task.observations["policy"], terms={"height_scn": ObsTermConfig()})
+    with pytest.raises(UserInputError, match=r"Unknown observation term 'height_scn'"):
+        check_terms(dataclasses.replace(task, observations={"policy": group}))
