@@ -3,6 +3,8 @@ and what those fields then do to the physics (PD torques, the base's centre of m
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -88,3 +90,66 @@ def test_the_drawn_com_moves_the_base_inertial_frame(sim):
     xipos = wp.to_torch(sim.data.xipos)  # [N, nbody, 3], the COM of each body, from the kinematics
     torch.testing.assert_close(xipos[:, base] - sim.xpos[:, base], sim.body_ipos[:, base], atol=1e-6, rtol=0)
     assert (xipos[:, base, 0] - xipos[0, base, 0]).abs().max() > 0.01  # and it differs across worlds
+
+
+def test_only_the_worlds_reset_draw_new_parameters(sim):
+    scene, base = sim.scene, sim.scene.base_body
+    before = [f.clone() for f in (sim.geom_friction, sim.body_mass, sim.body_ipos, sim.actuator_gainprm)]
+    before.append(sim.actuator_biasprm.clone())
+    mask = torch.arange(N) < N // 2
+    Randomizer(RandomizationConfig(), sim, torch.Generator().manual_seed(2)).on_reset(mask)
+    after = (sim.geom_friction, sim.body_mass, sim.body_ipos, sim.actuator_gainprm, sim.actuator_biasprm)
+    for old, new in zip(before, after, strict=True):
+        assert torch.equal(old[~mask], new[~mask])  # the others keep theirs (the nominal ones here)
+        assert (old[mask] != new[mask]).any()
+    assert (sim.body_mass[mask, base] != float(scene.model.body_mass[base])).all()
+    # With randomization off nothing changes.
+    values = [f.clone() for f in after]
+    Randomizer(RandomizationConfig(enabled=False), sim, torch.Generator()).on_reset(
+        torch.ones(N, dtype=torch.bool)
+    )
+    assert all(torch.equal(old, new) for old, new in zip(values, after, strict=True))
+
+
+def test_start_states_face_a_random_yaw_at_their_origin_with_noise_when_randomized(sim):
+    scene = sim.scene
+    home = torch.as_tensor(scene.home_qpos, dtype=torch.float32)
+    joints = torch.as_tensor(scene.joint_qpos_adr)
+    origins = torch.tensor([[8.0, 4.0, 0.5]]).repeat(N, 1)
+    cfg = RandomizationConfig(joint_pos_noise=0.1, base_velocity_noise=0.3)
+    qpos, qvel = Randomizer(cfg, sim, torch.Generator().manual_seed(3)).start_state(origins)
+    torch.testing.assert_close(qpos[:, :3], home[:3] + origins)
+    quat = qpos[:, 3:7]  # a rotation about z alone, by yaws spread over (−π, π)
+    assert (quat[:, 1:3] == 0).all()
+    torch.testing.assert_close(quat.norm(dim=1), torch.ones(N))
+    yaws = 2 * torch.atan2(quat[:, 3], quat[:, 0])
+    assert yaws.max() - yaws.min() > math.pi
+    noise = qpos[:, joints] - home[joints]  # U(±0.1) rad per joint
+    assert noise.abs().max() <= 0.1 + 1e-6 and noise.abs().max() > 0.08 and noise.std() > 0.03
+    assert qvel[:, :6].abs().max() <= 0.3 + 1e-6 and qvel[:, :6].std() > 0.1  # U(±0.3) base velocity
+    assert (qvel[:, 6:] == 0).all()
+    qpos, qvel = Randomizer(RandomizationConfig(enabled=False), sim, torch.Generator()).start_state(origins)
+    torch.testing.assert_close(qpos[:, joints], home[joints].expand(N, -1))
+    assert (qvel == 0).all()
+
+
+def test_pushes_kick_only_the_worlds_whose_timer_ran_out_and_draw_their_next_time(sim):
+    cfg = RandomizationConfig(push_interval_s=(1.0, 2.0), push_velocity=0.5)
+    randomizer = Randomizer(cfg, sim, torch.Generator().manual_seed(4))
+    timers = randomizer._push_timer
+    assert timers.min() >= 1.0 and timers.max() <= 2.0 and timers.std() > 0.1
+    timers[: N // 2] = 0.01  # half the worlds are due within the next 0.02 s step
+    timers[N // 2 :] = 5.0
+    before = sim.qvel.clone()
+    randomizer.push(0.02)
+    kick = sim.qvel - before
+    assert (kick[: N // 2, :2] != 0).all() and kick[: N // 2, :2].abs().max() <= 0.5
+    assert (kick[N // 2 :] == 0).all() and (kick[:, 2:] == 0).all()  # only the base's x and y
+    assert timers[: N // 2].min() >= 1.0 and timers[: N // 2].max() <= 2.0  # the next push drawn
+    torch.testing.assert_close(timers[N // 2 :], torch.full((N // 2,), 4.98))
+    # Without pushes nothing moves, and no timer runs.
+    quiet = Randomizer(RandomizationConfig(pushes=False), sim, torch.Generator())
+    quiet._push_timer.zero_()
+    before = sim.qvel.clone()
+    quiet.push(0.02)
+    assert torch.equal(sim.qvel, before) and (quiet._push_timer == 0).all()
