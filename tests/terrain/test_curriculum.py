@@ -77,3 +77,55 @@ def test_a_robot_spawned_on_any_tile_starts_above_the_ground():
             penetrating = [data.contact[k].dist for k in range(data.ncon) if data.contact[k].dist < 0]
             assert not penetrating, (terrain.column_types[col], level, penetrating)
             assert data.qpos[2] > terrain.height_at(*origins[level, col, :2])
+
+
+def test_origins_are_the_tiles_of_each_envs_level_and_column_and_pinned_tiles_stay():
+    terrain = generate(TerrainConfig(kind="grid", num_levels=4, num_cols=3))
+    curriculum = TerrainCurriculum(terrain, TerrainConfig(), 5, "cpu", torch.Generator().manual_seed(0))
+    assert curriculum.column.tolist() == [0, 1, 2, 0, 1]  # env i on column i mod 3
+    curriculum.level.copy_(torch.tensor([0, 3, 1, 2, 0]))
+    table = torch.as_tensor(terrain.spawn_origins(), dtype=torch.float32)
+    torch.testing.assert_close(curriculum.origins(), table[[0, 3, 1, 2, 0], [0, 1, 2, 0, 1]])
+    # tile centres: ((c + 0.5) · 8 m, (level + 0.5) · 8 m)
+    torch.testing.assert_close(curriculum.origins()[1, :2], torch.tensor([12.0, 28.0]))
+    curriculum.pin(torch.tensor([2, 2, 2, 2, 2]), torch.tensor([1, 1, 1, 1, 1]))
+    everyone = torch.ones(5, dtype=torch.bool)
+    curriculum.update(everyone, torch.full((5,), 100.0), torch.zeros(5))  # would promote everyone
+    assert curriculum.level.tolist() == [2] * 5 and curriculum.column.tolist() == [1] * 5
+    torch.testing.assert_close(curriculum.origins(), table[2, 1].expand(5, 3))
+
+
+def test_the_log_holds_the_mean_level_and_each_levels_share():
+    terrain = generate(TerrainConfig(kind="grid", num_levels=4, num_cols=2))
+    curriculum = TerrainCurriculum(terrain, TerrainConfig(), 4, "cpu", torch.Generator())
+    curriculum.level.copy_(torch.tensor([0, 0, 1, 3]))
+    log = {key: float(value) for key, value in curriculum.log().items()}
+    assert log == {
+        "Curriculum/mean_level": 1.0,
+        "Curriculum/level_0": 0.5,
+        "Curriculum/level_1": 0.25,
+        "Curriculum/level_2": 0.0,
+        "Curriculum/level_3": 0.25,
+    }
+
+
+def test_only_the_ended_episodes_move_and_the_first_levels_reach_every_allowed_one():
+    terrain = generate(TerrainConfig(kind="grid", num_levels=10, num_cols=2))
+    curriculum = TerrainCurriculum(terrain, TerrainConfig(), 4, "cpu", torch.Generator())
+    curriculum.level.copy_(torch.tensor([3, 3, 3, 3]))
+    far, commanded = torch.full((4,), 5.0), torch.full((4,), 10.0)
+    curriculum.update(torch.tensor([True, False, True, False]), far, commanded)
+    assert curriculum.level.tolist() == [4, 3, 4, 3]
+    # Initial levels: uniform over 0..max_init_level, capped at the top level.
+    for max_init, top in ((3, 3), (20, 9)):
+        start = TerrainCurriculum(
+            terrain, TerrainConfig(max_init_level=max_init), 2000, "cpu", torch.Generator().manual_seed(0)
+        )
+        assert start.level.min() == 0 and start.level.max() == top
+
+
+def test_restored_levels_of_as_many_envs_are_taken_as_they_are():
+    terrain = generate(TerrainConfig(kind="grid", num_levels=10, num_cols=2))
+    curriculum = TerrainCurriculum(terrain, TerrainConfig(), 4, "cpu", torch.Generator())
+    curriculum.restore(torch.tensor([9, 0, 5, 7]))
+    assert curriculum.level.tolist() == [9, 0, 5, 7]
