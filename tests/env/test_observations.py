@@ -1,4 +1,5 @@
-"""Observation groups: layout, scale, noise, history; pushes; action delay in the env."""
+"""Observation terms by value, the height scan on a slope; groups: layout, scale, noise, history;
+pushes; action delay in the env."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import numpy as np
 import torch
 
 from locomotion.config import for_play, load_task
+from locomotion.env import observations as terms
 from locomotion.env.env import LocomotionEnv
 from locomotion.env.observations import height_scan
 from locomotion.terrain.heightmap import HeightMap
@@ -80,3 +82,31 @@ def test_height_scan_points_turn_with_the_base_yaw_on_a_slope():
     # h = 0.55 + 0.14 = 0.69, scan 1.31 (a frame turned the other way would give (0.9, 0.3): 1.49).
     expected = torch.tensor([[1.12, 1.08, 1.02, 0.98, 0.92, 0.88], [1.39, 1.49, 1.35, 1.45, 1.31, 1.41]])
     torch.testing.assert_close(term(env), expected)
+
+
+def test_observation_terms_by_value():
+    state = SimpleNamespace(
+        base_lin_vel=torch.tensor([[1.0, 2.0, 3.0]]),
+        base_ang_vel=torch.tensor([[4.0, 5.0, 6.0]]),
+        projected_gravity=torch.tensor([[0.0, 0.6, -0.8]]),
+        joint_pos=torch.tensor([[0.5, -0.5]]),
+        default_joint_pos=torch.tensor([0.1, -0.2]),
+        joint_vel=torch.tensor([[7.0, 8.0]]),
+        foot_contact=torch.tensor([[True, False, True]]),
+        base_pos=torch.tensor([[1.0, 2.0, 0.45]]),
+    )
+    env = SimpleNamespace(
+        state=state,
+        commands=SimpleNamespace(value=torch.tensor([[0.5, 0.0, -0.5]])),
+        actions=torch.tensor([[0.25, -0.75]]),
+        ground_height=lambda xy: torch.full(xy.shape[:-1], 0.1),
+    )
+    assert terms.base_lin_vel(env).tolist() == [[1.0, 2.0, 3.0]]
+    assert terms.base_ang_vel(env).tolist() == [[4.0, 5.0, 6.0]]
+    torch.testing.assert_close(terms.projected_gravity(env), torch.tensor([[0.0, 0.6, -0.8]]))
+    assert terms.velocity_commands(env).tolist() == [[0.5, 0.0, -0.5]]
+    torch.testing.assert_close(terms.joint_pos(env), torch.tensor([[0.4, -0.3]]))  # from the default pose
+    assert terms.joint_vel(env).tolist() == [[7.0, 8.0]]
+    assert terms.last_action(env).tolist() == [[0.25, -0.75]]
+    assert terms.foot_contact(env).tolist() == [[1.0, 0.0, 1.0]]
+    torch.testing.assert_close(terms.base_height(env), torch.tensor([[0.35]]))  # above the ground under it
