@@ -30,8 +30,10 @@ def test_bad_orientation_compares_the_tilt_with_its_limit():
     env = crafted(base_quat=torch.stack([torch.cos(angles / 2), zero, torch.sin(angles / 2), zero], 1))
     assert terminations.bad_orientation(env, limit=1.0).tolist() == [False, False, True]
     assert terminations.bad_orientation(env, limit=0.7).tolist() == [False, True, True]
+    assert terminations.bad_orientation(env).tolist() == [False, False, True]  # limit 1 rad by default
     upside_down = crafted(base_quat=torch.tensor([[0.0, 1.0, 0.0, 0.0]]))
     assert terminations.bad_orientation(upside_down, limit=math.pi - 0.01).tolist() == [True]
+    assert terminations.bad_orientation(upside_down, limit=math.pi).tolist() == [False]  # not more than π
 
 
 def test_base_too_low_measures_from_the_ground_under_the_base():
@@ -39,3 +41,6 @@ def test_base_too_low_measures_from_the_ground_under_the_base():
     env = crafted(base_pos=torch.tensor([[0.0, 0.0, 0.25], [1.0, 2.0, 0.35], [3.0, 0.0, 0.45]]))
     assert terminations.base_too_low(env, min_height=0.3).tolist() == [True, True, False]
     assert terminations.base_too_low(env, min_height=0.2).tolist() == [True, False, False]
+    at_the_limit = crafted(base_pos=torch.tensor([[0.0, 0.0, 0.375]]))  # 0.25 m up, exactly in float32
+    at_the_limit.ground_height = lambda xy: torch.full(xy.shape[:-1], 0.125)
+    assert terminations.base_too_low(at_the_limit, min_height=0.25).tolist() == [False]
