@@ -104,6 +104,10 @@ def test_a_state_dict_restores_every_network_optimizer_and_the_update_count(name
     algo.observe(batch.obs)
     for _ in range(2):
         algo.update(batch)
+    parts = {"actor", "critic", "critic_target", "actor_optimizer", "critic_optimizer"}
+    parts |= {"temperature", "temperature_optimizer"} if name == "sac" else {"actor_target"}
+    # the checkpoint's keys, which resume and play read
+    assert set(algo.state_dict()) == {f"{part}_state_dict" for part in parts} | {"updates"}
     copy_ = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
     copy_.load_state_dict(algo.state_dict())
     assert copy_.updates == algo.updates == 2

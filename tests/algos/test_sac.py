@@ -200,3 +200,19 @@ def test_the_actor_outputs_mean_and_a_log_std_squashed_into_its_range():
     u = torch.atanh(actions)
     torch.testing.assert_close(u.mean(0), torch.tensor([0.3, -0.2]), atol=0.05, rtol=0)
     torch.testing.assert_close(u.std(0), torch.tensor([math.exp(-1.5), math.exp(0.25)]), atol=0.03, rtol=0)
+
+
+def test_the_first_temperature_step_moves_log_alpha_by_its_learning_rate(batch):
+    # Adam's first step is lr · g / |g| per parameter: log α moves by exactly lr, down here (the
+    # entropy of a fresh actor is above H̄ = −2)
+    algo = _sac(init_temperature=0.1, temperature_learning_rate=0.01)
+    algo.actor_step(batch)
+    assert algo.temperature.log_alpha.item() == pytest.approx(math.log(0.1) - 0.01, abs=1e-6)
+
+
+def test_the_actor_heads_split_into_mean_and_log_std_for_any_number_of_actions():
+    algo = SAC(SACConfig(**TINY), OBS_DIMS, 3, 4, "critic", "cpu")
+    mean, log_std = algo.distribution(torch.zeros(5, OBS_DIMS["policy"]))
+    assert mean.shape == log_std.shape == (5, 3)
+    actions, log_prob = algo.sample(torch.zeros(5, OBS_DIMS["policy"]))
+    assert actions.shape == (5, 3) and log_prob.shape == (5,)
