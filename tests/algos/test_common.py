@@ -10,7 +10,15 @@ import torch
 from torch import nn
 
 from locomotion.algos import ALGORITHMS
-from locomotion.algos.common import Normalizer, critic_loss, polyak_update
+from locomotion.algos.common import (
+    DoubleQ,
+    Normalizer,
+    PlayPolicy,
+    TanhPolicy,
+    critic_loss,
+    mlp,
+    polyak_update,
+)
 from locomotion.config import SACConfig, TD3Config
 from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
 
@@ -124,3 +132,59 @@ def test_a_state_dict_restores_every_network_optimizer_and_the_update_count(name
     theirs = copy_.update(batch)
     for key, value in ours.items():
         torch.testing.assert_close(theirs[key], value, rtol=1e-3, atol=1e-4, msg=key)
+
+
+def test_an_mlp_puts_its_activation_between_layers_only():
+    net = mlp(3, (8, 4), 2, "elu")
+    assert [type(m) for m in net] == [nn.Linear, nn.ELU, nn.Linear, nn.ELU, nn.Linear]
+    assert [(m.in_features, m.out_features) for m in net if isinstance(m, nn.Linear)] == [
+        (3, 8),
+        (8, 4),
+        (4, 2),
+    ]
+
+
+def test_the_networks_optimizers_and_normalizers_are_set_up_from_the_config(batch):
+    config = TD3Config(**TINY, actor_learning_rate=1e-3, critic_learning_rate=2e-3, weight_decay=0.05)
+    algo = ALGORITHMS["td3"](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    for optimizer, lr in ((algo.actor_optimizer, 1e-3), (algo.critic_optimizer, 2e-3)):
+        (group,) = optimizer.param_groups
+        assert (
+            isinstance(optimizer, torch.optim.AdamW) and group["lr"] == lr and group["weight_decay"] == 0.05
+        )
+    assert {id(p) for p in algo.actor_optimizer.param_groups[0]["params"]} == {
+        id(p) for p in algo.actor.parameters()
+    }
+    # the last actor layer starts small: actions near the default pose
+    last = algo.actor.net[-1]
+    assert (last.bias == 0).all() and last.weight.std().item() == pytest.approx(0.01, rel=0.5)
+    assert algo.actor.get_dummy_inputs()[0].shape == (1, OBS_DIMS["policy"])
+    # observe: the actor's normalizer sees the policy group, the critics' the critic group
+    algo.observe(batch.obs)
+    torch.testing.assert_close(algo.actor.normalizer.mean, batch.obs["policy"].mean(0))
+    torch.testing.assert_close(algo.critic.normalizer.mean, batch.obs["critic"].mean(0))
+    assert algo.actor.normalizer.count == algo.critic.normalizer.count == len(batch.rewards)
+    assert {type(m) for m in algo.checkpointed_modules()} == {TanhPolicy, DoubleQ}
+
+
+def test_the_policy_is_bound_tanh_of_the_first_outputs_and_play_reads_the_policy_group(batch):
+    algo = ALGORITHMS["sac"](SACConfig(**TINY, action_bound=2.0), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    obs = batch.obs["policy"]
+    with torch.no_grad():
+        expected = 2.0 * torch.tanh(algo.actor.outputs(obs)[:, :NUM_ACTIONS])
+        torch.testing.assert_close(algo.actor(obs), expected)
+        play = PlayPolicy(algo.actor)
+        torch.testing.assert_close(play({"policy": obs, "critic": batch.obs["critic"]}), expected)
+        for exported in (play.as_jit(), play.as_onnx(verbose=False)):
+            assert exported is not algo.actor  # a copy: exporting leaves the live actor alone
+            torch.testing.assert_close(exported(obs), expected)
+        q = algo.critic(batch.obs["critic"], batch.actions)
+        assert q.shape == (2, len(obs))
+        torch.testing.assert_close(algo.critic.q1(batch.obs["critic"], batch.actions), q[0])
+
+
+def test_gradients_are_clipped_to_max_grad_norm(batch):
+    algo = ALGORITHMS["td3"](TD3Config(**TINY, max_grad_norm=1e-3), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo.update(batch)
+    norm = torch.cat([p.grad.flatten() for p in algo.critic.parameters()]).norm()
+    assert norm.item() == pytest.approx(1e-3, rel=1e-3)  # the unclipped norm is far larger
