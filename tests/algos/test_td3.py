@@ -26,11 +26,12 @@ def test_target_takes_the_min_of_the_two_target_critics():
 
 
 def test_smoothing_noise_is_clipped_to_c_before_the_action_range():
-    target_actions = torch.tensor([[0.0, 0.0, 0.5, 0.9]])
-    noise = torch.tensor([[0.5, -0.5, 0.1, 0.5]])
+    target_actions = torch.tensor([[0.0, 0.0, 0.5, 0.9, -0.9]])
+    noise = torch.tensor([[0.5, -0.5, 0.1, 0.5, -0.5]])
     smoothed = smoothed_target_action(target_actions, noise, clip=0.2, bound=1.0)
-    # ε → ±0.2 first: 0.2, −0.2, 0.6 (ε within ±c passes), then 0.9 + 0.2 = 1.1 → the range's 1.0
-    torch.testing.assert_close(smoothed, torch.tensor([[0.2, -0.2, 0.6, 1.0]]))
+    # ε → ±0.2 first: 0.2, −0.2, 0.6 (ε within ±c passes), then 0.9 + 0.2 = 1.1 → the range's 1.0,
+    # and −1.1 → −1.0
+    torch.testing.assert_close(smoothed, torch.tensor([[0.2, -0.2, 0.6, 1.0, -1.0]]))
 
 
 def test_actor_and_targets_update_every_d_critic_steps(batch):
@@ -153,3 +154,20 @@ def test_target_smoothing_noise_is_scaled_and_clipped_in_units_of_the_action_bou
     noise = algo.critic_target.seen[-1]
     assert noise.abs().max() <= 1.0 and noise.abs().max() > 0.99  # 2.5 σ: some draws are clipped
     assert noise.std().item() == pytest.approx(0.4, rel=0.05)
+
+
+def test_exploration_adds_gaussian_noise_of_each_envs_scale_within_the_bound():
+    n = 4000  # envs
+    config = TD3Config(**TINY, exploration_std=(0.25, 0.25), action_bound=2.0)  # σ = 0.25 · 2 = 0.5
+    algo = TD3(config, OBS_DIMS, NUM_ACTIONS, n, "critic", "cpu")
+    _constant_actor(algo, algo.actor, [math.atanh(0.75), math.atanh(-0.75)])  # π(s) = (1.5, −1.5)
+    torch.manual_seed(0)
+    actions = algo.explore({"policy": torch.zeros(n, OBS_DIMS["policy"])}, torch.ones(n, dtype=torch.bool))
+    # a = clip(π(s) + σ ε, ±2): a sixth of the draws pass the bound (ε > 1) and stop at it
+    assert actions[:, 0].max() == 2.0 and actions[:, 1].min() == -2.0 and actions.abs().max() == 2.0
+    assert 0.12 < (actions[:, 0] == 2.0).float().mean() < 0.2
+    # below the bound the draws are N(π(s), σ²): quartiles at π(s) ± 0.674 σ
+    quartiles = torch.quantile(actions[:, 0], torch.tensor([0.25, 0.5]))
+    torch.testing.assert_close(quartiles, torch.tensor([1.5 - 0.674 * 0.5, 1.5]), atol=0.03, rtol=0)
+    quartiles = torch.quantile(actions[:, 1], torch.tensor([0.5, 0.75]))
+    torch.testing.assert_close(quartiles, torch.tensor([-1.5, -1.5 + 0.674 * 0.5]), atol=0.03, rtol=0)
