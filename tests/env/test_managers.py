@@ -150,7 +150,15 @@ def test_a_term_of_the_wrong_type_or_size_is_named_on_its_first_call():
 
 def test_no_termination_terms_never_terminate():
     env = crafted(3)
-    assert TerminationManager({}, env).compute(env).tolist() == [False, False, False]
+    terminated = TerminationManager({}, env).compute(env)
+    assert terminated.dtype == torch.bool and terminated.tolist() == [False, False, False]
+
+
+def test_a_termination_term_of_the_wrong_size_is_named_on_its_first_call():
+    env = crafted(3, fall_contact=torch.zeros(2, 2, dtype=torch.bool))  # 2 rows of state for 3 envs
+    manager = TerminationManager({"fall_contact": TerminationTermConfig()}, env)
+    with pytest.raises(TypeError, match=r"^Termination term 'fall_contact' returned 2 rows for 3 envs$"):
+        manager.compute(env)
 
 
 def test_the_episode_log_reads_means_over_the_episodes_ended_since_the_last_read():
@@ -169,6 +177,16 @@ def test_unknown_terms_and_parameters_are_named_before_an_env_is_built():
     bad = dataclasses.replace(task, terminations={"bad_orientation": TerminationTermConfig({"limt": 1.0})})
     with pytest.raises(UserInputError, match=r"Unknown parameter 'terminations.bad_orientation.limt'"):
         check_terms(bad)
+    bad = dataclasses.replace(task, rewards={"track_lin_vel_xy": RewardTermConfig(1.0, {"sigma": 0.5})})
+    with pytest.raises(UserInputError, match=r"Unknown parameter 'rewards.track_lin_vel_xy.sigma'"):
+        check_terms(bad)
+    group = dataclasses.replace(
+        task.observations["policy"], terms={"height_scan": ObsTermConfig(params={"sizes": [1.0, 1.0]})}
+    )
+    with pytest.raises(
+        UserInputError, match=r"Unknown parameter 'observations.policy.terms.height_scan.sizes'"
+    ):
+        check_terms(dataclasses.replace(task, observations={"policy": group}))
     group = dataclasses.replace(task.observations["policy"], terms={"height_scn": ObsTermConfig()})
     with pytest.raises(UserInputError, match=r"Unknown observation term 'height_scn'"):
         check_terms(dataclasses.replace(task, observations={"policy": group}))

@@ -33,6 +33,9 @@ def test_scaled_terms_in_layout_order_with_history():
     ]
     frame = sum(s.size for s in layout)
     assert env.obs["policy"].shape == (N, 3 * frame)
+    assert env.observations.dims()["policy"] == 3 * frame and isinstance(
+        env.observations.dims()["policy"], int
+    )
     env.step(torch.zeros(N, 12))
     actions = torch.full((N, 12), 0.5)
     obs = env.step(actions).obs["policy"].reshape(N, 3, frame)
