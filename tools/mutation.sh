@@ -63,10 +63,20 @@ if [[ -n "${RERUN:-}" ]]; then
   echo "mutation.sh: trying the ${#again[@]} survivors again"
   [[ ${#again[@]} -gt 0 ]] || exit 0
 fi
-status=0
-timeout --signal=INT --kill-after=60 "${minutes}m" nice -n 19 "$mutmut" run --max-children 1 "${again[@]}" ||
-  status=$?
+run() {
+  status=0
+  timeout --signal=INT --kill-after=60 "${minutes}m" nice -n 19 "$mutmut" run --max-children 1 "${again[@]}" |
+    tee mutants/last-run.log || status=$?
+}
+run
+# A retry of named mutants now and then stops at "Failed to run clean test" though the tests pass;
+# a second try goes through.
+if grep -aq "Failed to run clean test" mutants/last-run.log; then
+  echo "mutation.sh: mutmut's clean run failed; trying once more"
+  run
+fi
 [[ $status -eq 124 ]] && echo "mutation.sh: stopped after $minutes min; run it again to go on"
+[[ $status -eq 0 || $status -eq 124 ]] || echo "mutation.sh: mutmut exited with $status"
 
 "$mutmut" export-cicd-stats >/dev/null 2>&1 || true
 python3 - <<'EOF'
