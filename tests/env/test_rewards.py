@@ -142,6 +142,8 @@ def test_defaults_are_the_documented_ones():
     torch.testing.assert_close(rewards.joint_pos_limits(env), torch.tensor([0.15, 0.0]))
     # command_threshold 0.1: env 1 (command 0) stands still, env 0 does not
     torch.testing.assert_close(rewards.stand_still(env), torch.tensor([0.0, 1.0]))
+    slow = crafted(commands=torch.tensor([[0.3, 0.0, 0.0], [0.05, 0.0, 0.0]]), joint_pos=torch.ones(2, 2))
+    torch.testing.assert_close(rewards.stand_still(slow), torch.tensor([0.0, 2.0]))  # 0.3 m/s moves
 
 
 def test_height_and_standing_terms_measure_from_the_ground_and_the_default_pose():
