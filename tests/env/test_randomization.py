@@ -139,14 +139,14 @@ def test_pushes_kick_only_the_worlds_whose_timer_ran_out_and_draw_their_next_tim
     timers = randomizer._push_timer
     assert timers.min() >= 1.0 and timers.max() <= 2.0 and timers.std() > 0.1
     timers[: N // 2] = 0.01  # half the worlds are due within the next 0.02 s step
-    timers[N // 2 :] = 5.0
+    timers[N // 2 :] = 0.5  # the others in 0.5 s
     before = sim.qvel.clone()
     randomizer.push(0.02)
     kick = sim.qvel - before
     assert (kick[: N // 2, :2] != 0).all() and kick[: N // 2, :2].abs().max() <= 0.5
     assert (kick[N // 2 :] == 0).all() and (kick[:, 2:] == 0).all()  # only the base's x and y
     assert timers[: N // 2].min() >= 1.0 and timers[: N // 2].max() <= 2.0  # the next push drawn
-    torch.testing.assert_close(timers[N // 2 :], torch.full((N // 2,), 4.98))
+    torch.testing.assert_close(timers[N // 2 :], torch.full((N // 2,), 0.48))
     # Without pushes nothing moves, and no timer runs.
     quiet = Randomizer(RandomizationConfig(pushes=False), sim, torch.Generator())
     quiet._push_timer.zero_()
