@@ -144,6 +144,7 @@ def test_pushes_kick_only_the_worlds_whose_timer_ran_out_and_draw_their_next_tim
     randomizer.push(0.02)
     kick = sim.qvel - before
     assert (kick[: N // 2, :2] != 0).all() and kick[: N // 2, :2].abs().max() <= 0.5
+    assert kick[: N // 2, :2].min() < -0.1 and kick[: N // 2, :2].max() > 0.1  # U(±0.5), both ways
     assert (kick[N // 2 :] == 0).all() and (kick[:, 2:] == 0).all()  # only the base's x and y
     assert timers[: N // 2].min() >= 1.0 and timers[: N // 2].max() <= 2.0  # the next push drawn
     torch.testing.assert_close(timers[N // 2 :], torch.full((N // 2,), 0.48))
@@ -153,3 +154,11 @@ def test_pushes_kick_only_the_worlds_whose_timer_ran_out_and_draw_their_next_tim
     before = sim.qvel.clone()
     quiet.push(0.02)
     assert torch.equal(sim.qvel, before) and (quiet._push_timer == 0).all()
+
+
+def test_a_single_world_randomizes_too(go1_scene):
+    sim = BatchedSim(go1_scene, 1, device="cpu")
+    nominal = float(go1_scene.model.body_mass[go1_scene.base_body])
+    randomizer = Randomizer(RandomizationConfig(added_base_mass=(1.0, 1.0)), sim, torch.Generator())
+    randomizer.on_reset(torch.ones(1, dtype=torch.bool))
+    assert sim.body_mass[0, go1_scene.base_body].item() == pytest.approx(nominal + 1.0)
