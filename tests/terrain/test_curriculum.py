@@ -129,3 +129,17 @@ def test_restored_levels_of_as_many_envs_are_taken_as_they_are():
     curriculum = TerrainCurriculum(terrain, TerrainConfig(), 4, "cpu", torch.Generator())
     curriculum.restore(torch.tensor([9, 0, 5, 7]))
     assert curriculum.level.tolist() == [9, 0, 5, 7]
+
+
+def test_levels_are_drawn_from_the_generator_given():
+    terrain = generate(TerrainConfig(kind="grid", num_levels=10, num_cols=2))
+
+    def levels(seed: int) -> list[int]:
+        curriculum = TerrainCurriculum(
+            terrain, TerrainConfig(), 64, "cpu", torch.Generator().manual_seed(seed)
+        )
+        torch.rand(100)  # the global generator moves on in between: it must not matter
+        curriculum.update(torch.ones(64, dtype=torch.bool), torch.full((64,), 10.0), torch.zeros(64))
+        return curriculum.level.tolist()
+
+    assert levels(5) == levels(5) and levels(5) != levels(6)
