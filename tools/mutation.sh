@@ -62,6 +62,9 @@ if [[ -n "${RERUN:-}" ]]; then
   read -r -a again <<<"$(survivors | tr '\n' ' ')"
   echo "mutation.sh: trying the ${#again[@]} survivors again"
   [[ ${#again[@]} -gt 0 ]] || exit 0
+  # mutmut maps tests to the functions they run once, and later only adds new tests: map them anew,
+  # so that a test extended since counts for the functions it now runs
+  rm -f mutants/mutmut-stats.json
 fi
 run() {
   status=0
