@@ -21,6 +21,7 @@ from locomotion.env.managers import (
     ObservationManager,
     RewardManager,
     TerminationManager,
+    _check_output,
     check_terms,
 )
 from locomotion.errors import UserInputError
@@ -83,6 +84,21 @@ def test_episode_sums_add_up_close_and_skip_faulted_worlds():
     torch.testing.assert_close(manager.episode_sums, torch.tensor([[0.16, -0.0072], [0.0, 0.0]]))
 
 
+def test_a_reset_restarts_the_stateful_terms_of_the_reset_envs_only():
+    # feet_air_time keeps each foot's time in the air: 3 steps up, then env 1 is reset, then both land.
+    env = crafted(
+        foot_contact=torch.zeros(2, 1, dtype=torch.bool), commands=torch.tensor([[1.0, 0.0, 0.0]] * 2)
+    )
+    manager = RewardManager({"feet_air_time": RewardTermConfig(1.0, {"threshold": 0.0})}, env)
+    for _ in range(3):
+        manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
+    manager.reset(torch.tensor([False, True]))
+    env.state.foot_contact = torch.ones(2, 1, dtype=torch.bool)
+    reward = manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
+    # env 0 lands after 4 steps in the air: 1 · 0.08 s · dt 0.02; env 1 starts standing, so no landing
+    torch.testing.assert_close(reward, torch.tensor([0.0016, 0.0]))
+
+
 def _observations(term: ObsTermConfig, env: SimpleNamespace, noise: bool = True) -> ObservationManager:
     group = ObsGroupConfig(terms={"velocity_commands": term}, noise=noise)
     return ObservationManager({"policy": group}, env, torch.Generator().manual_seed(0))
@@ -90,9 +106,10 @@ def _observations(term: ObsTermConfig, env: SimpleNamespace, noise: bool = True)
 
 def test_observations_are_scaled_then_clipped():
     env = crafted(commands=torch.tensor([[0.5, 1.0, -3.0], [0.1, -0.7, 0.0]]))
-    obs = _observations(ObsTermConfig(scale=2.0, clip=1.5), env).compute(env)["policy"]
+    obs = _observations(ObsTermConfig(scale=2.0, clip=1.5), env).compute(env)
+    assert obs.batch_size == torch.Size([2])  # one row per env, as the learners' storage expects
     # 2 · (0.5, 1.0, −3.0) = (1.0, 2.0, −6.0), clipped to ±1.5; 2 · (0.1, −0.7, 0) = (0.2, −1.4, 0)
-    torch.testing.assert_close(obs, torch.tensor([[1.0, 1.5, -1.5], [0.2, -1.4, 0.0]]))
+    torch.testing.assert_close(obs["policy"], torch.tensor([[1.0, 1.5, -1.5], [0.2, -1.4, 0.0]]))
 
 
 def test_observation_noise_is_uniform_in_plus_minus_noise_before_the_scale():
@@ -135,7 +152,9 @@ def test_a_term_of_the_wrong_type_or_size_is_named_on_its_first_call():
     env = crafted(base_lin_vel=RISING.double())  # lin_vel_z returns float64
     manager = RewardManager(TERMS, env)
     with pytest.raises(
-        TypeError, match=r"Reward term 'lin_vel_z' must return a 1-D torch.float32 tensor, got"
+        TypeError,
+        match=r"^Reward term 'lin_vel_z' must return a 1-D torch.float32 tensor, "
+        r"got torch.float64 of shape \(2,\)$",
     ):
         manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
     env = crafted(3, base_lin_vel=RISING)  # 2 rows of state for 3 envs
@@ -146,6 +165,10 @@ def test_a_term_of_the_wrong_type_or_size_is_named_on_its_first_call():
         TypeError, match=r"Observation term 'velocity_commands' must return a 2-D torch.float32"
     ):
         _observations(ObsTermConfig(), env)
+    with pytest.raises(
+        TypeError, match=r"^Reward term 'x' must return a 1-D torch.float32 tensor, got <class 'float'>$"
+    ):
+        _check_output("x", "Reward", 1.0, 2, torch.float32, 1)
 
 
 def test_no_termination_terms_never_terminate():
