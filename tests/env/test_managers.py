@@ -213,3 +213,16 @@ def test_unknown_terms_and_parameters_are_named_before_an_env_is_built():
     group = dataclasses.replace(task.observations["policy"], terms={"height_scn": ObsTermConfig()})
     with pytest.raises(UserInputError, match=r"Unknown observation term 'height_scn'"):
         check_terms(dataclasses.replace(task, observations={"policy": group}))
+
+
+def test_the_managers_name_a_bad_parameter_with_its_place_too():
+    # An env built without check_terms (eval, the viewer) gets the same message from its managers.
+    env = crafted()
+    with pytest.raises(UserInputError, match=r"Unknown parameter 'rewards.lin_vel_z.sigma'"):
+        RewardManager({"lin_vel_z": RewardTermConfig(1.0, {"sigma": 0.5})}, env)
+    with pytest.raises(UserInputError, match=r"Unknown parameter 'terminations.bad_orientation.limt'"):
+        TerminationManager({"bad_orientation": TerminationTermConfig({"limt": 1.0})}, env)
+    with pytest.raises(
+        UserInputError, match=r"Unknown parameter 'observations.policy.terms.velocity_commands.s'"
+    ):
+        _observations(ObsTermConfig(params={"s": 1.0}), env)
