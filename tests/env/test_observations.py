@@ -85,6 +85,9 @@ def test_height_scan_points_turn_with_the_base_yaw_on_a_slope():
     # h = 0.55 + 0.14 = 0.69, scan 1.31 (a frame turned the other way would give (0.9, 0.3): 1.49).
     expected = torch.tensor([[1.12, 1.08, 1.02, 0.98, 0.92, 0.88], [1.39, 1.49, 1.35, 1.45, 1.31, 1.41]])
     torch.testing.assert_close(term(env), expected)
+    assert height_scan(env)(env).shape == (2, 17 * 11)  # by default 1.6 m × 1.0 m every 0.1 m
+    # base_height samples the same ground under the base: 1 − h(0, 0) and 2 − h(1, 0.5) = 2 − 0.6.
+    torch.testing.assert_close(terms.base_height(env), torch.tensor([[1.0], [1.4]]))
 
 
 def test_observation_terms_by_value():
