@@ -52,6 +52,20 @@ def test_heading_mode_steers_the_yaw_rate_toward_the_heading():
     torch.testing.assert_close(commands.value[:3, 2], expected)
 
 
+def test_heading_rates_clip_at_both_ends_and_held_or_standing_envs_are_not_steered():
+    commands = make(heading=True, heading_stiffness=2.0, ang_vel_z=(-1.0, 1.0), standing_fraction=0.0)
+    commands.resample(torch.ones(N, dtype=torch.bool))
+    commands.heading_target[:5] = torch.tensor([1.5, -1.5, 1.5, 1.5, 1.5])
+    commands.hold(torch.arange(N) == 2, torch.tensor([0.3, 0.0, 0.7]))
+    commands.hold(torch.arange(N) == 3, torch.tensor([0.3, 0.0, -0.7]))  # env 2 stays held
+    commands.standing[4], commands.value[4] = True, 0.0
+    commands.update(0.02, torch.zeros(N))
+    # ωz = clip(2 · ±1.5, −1, 1) = ±1 for envs 0 and 1; held envs 2 and 3 and standing env 4 keep theirs
+    torch.testing.assert_close(commands.value[:5, 2], torch.tensor([1.0, -1.0, 0.7, -0.7, 0.0]))
+    commands.release(torch.arange(N) == 2)
+    assert commands.held[:5].tolist() == [False, False, False, True, False]
+
+
 def test_curriculum_widens_vx_when_told_up_to_its_maximum():
     commands = make(lin_vel_x=(-1.0, 1.0), curriculum=CommandCurriculumConfig(True, (-1.2, 1.5), 0.25, 0.8))
     commands.widen(torch.tensor(False))
