@@ -10,7 +10,15 @@ import torch
 from torch import nn
 
 from locomotion.algos import ALGORITHMS
-from locomotion.algos.common import Normalizer, critic_loss, polyak_update
+from locomotion.algos.common import (
+    Critics,
+    Normalizer,
+    PlayPolicy,
+    TanhPolicy,
+    critic_loss,
+    mlp,
+    polyak_update,
+)
 from locomotion.config import SACConfig, TD3Config
 from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
 
@@ -48,18 +56,25 @@ def test_critic_loss_sums_both_critics_mean_squared_errors():
     assert critic_loss(q, y).item() == pytest.approx(5.5)
 
 
-BF16 = {"sac": SACConfig(**TINY, bf16=True), "td3": TD3Config(**TINY, bf16=True, policy_delay=1)}
+CONFIGS = {"sac": SACConfig, "td3": TD3Config}
 
 
 @pytest.mark.parametrize("name", ["sac", "td3"])
-def test_updates_under_bf16_autocast_on_the_cpu_are_finite(name, batch):
-    algo = ALGORITHMS[name](BF16[name], OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
-    before = [p.clone() for p in algo.critic.parameters()]
-    losses = algo.update(batch)
-    assert {"Loss/critic", "Loss/actor"} <= set(losses)
-    assert all(math.isfinite(v.item()) for v in losses.values())
-    assert all(p.dtype == torch.float32 for p in algo.critic.parameters())  # autocast keeps fp32 weights
-    assert any(not torch.equal(a, b) for a, b in zip(before, algo.critic.parameters(), strict=True))
+def test_updates_under_bf16_autocast_on_the_cpu_match_float32(name, batch):
+    losses = {}
+    for bf16 in (False, True):
+        torch.manual_seed(0)  # the same initial networks, then the same sampled noise
+        config = CONFIGS[name](**TINY, bf16=bf16, **({"policy_delay": 1} if name == "td3" else {}))
+        algo = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+        before = [p.clone() for p in algo.critic.parameters()]
+        losses[bf16] = algo.update(batch)
+        assert all(p.dtype == torch.float32 for p in algo.critic.parameters())  # autocast keeps fp32 weights
+        assert any(not torch.equal(a, b) for a, b in zip(before, algo.critic.parameters(), strict=True))
+    assert {"Loss/critic", "Loss/actor"} <= set(losses[True])
+    # bfloat16 keeps 8 bits of mantissa: the losses agree to about 1%, not exactly
+    for key, value in losses[False].items():
+        assert abs(losses[True][key].item() - value.item()) <= 0.01 * abs(value.item()) + 1e-3, key
+    assert losses[True]["Loss/critic"] != losses[False]["Loss/critic"]  # autocast did run in bf16
 
 
 def test_without_normalization_the_networks_read_raw_observations(batch):
@@ -68,6 +83,10 @@ def test_without_normalization_the_networks_read_raw_observations(batch):
     )
     algo.observe({"policy": batch.obs["policy"], "critic": batch.obs["critic"]})
     assert not any("normalizer" in key for key in algo.actor.state_dict())
+    obs, critic_obs = batch.obs["policy"], batch.obs["critic"]
+    torch.testing.assert_close(algo.actor.outputs(obs), algo.actor.net(obs))
+    q1 = algo.critic.q[0](torch.cat([critic_obs, batch.actions], dim=1)).squeeze(1)
+    torch.testing.assert_close(algo.critic(critic_obs, batch.actions)[0], q1)
     assert math.isfinite(algo.update(batch)["Loss/critic"].item())
 
 
@@ -84,3 +103,88 @@ def test_the_actor_step_computes_the_actor_gradients_and_none_of_the_critic(name
     assert all(p.grad is None for p in algo.critic.parameters())
     for ours, expected in zip(algo.actor.parameters(), reference.actor.parameters(), strict=True):
         torch.testing.assert_close(ours.grad, expected.grad)
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_a_state_dict_restores_every_network_optimizer_and_the_update_count(name, batch):
+    config = CONFIGS[name](**TINY)
+    algo = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo.observe(batch.obs)
+    for _ in range(2):
+        algo.update(batch)
+    parts = {"actor", "critic", "critic_target", "actor_optimizer", "critic_optimizer"}
+    parts |= {"temperature", "temperature_optimizer"} if name == "sac" else {"actor_target"}
+    # the checkpoint's keys, which resume and play read
+    assert set(algo.state_dict()) == {f"{part}_state_dict" for part in parts} | {"updates"}
+    copy_ = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    copy_.load_state_dict(algo.state_dict())
+    assert copy_.updates == algo.updates == 2
+    for part, module in algo.checkpointed().items():
+        restored = copy_.checkpointed()[part].state_dict()
+        for key, value in module.state_dict().items():
+            if isinstance(value, torch.Tensor):
+                torch.testing.assert_close(restored[key], value, msg=f"{part}.{key}")
+    # and the restored copy takes the same next step (to float noise: torch's AdamW, loaded from its
+    # own state dict, steps about 1e-4 away from the original)
+    torch.manual_seed(0)
+    ours = algo.update(batch)
+    torch.manual_seed(0)
+    theirs = copy_.update(batch)
+    for key, value in ours.items():
+        torch.testing.assert_close(theirs[key], value, rtol=1e-3, atol=1e-4, msg=key)
+
+
+def test_an_mlp_puts_its_activation_between_layers_only():
+    net = mlp(3, (8, 4), 2, "elu")
+    assert [type(m) for m in net] == [nn.Linear, nn.ELU, nn.Linear, nn.ELU, nn.Linear]
+    assert [(m.in_features, m.out_features) for m in net if isinstance(m, nn.Linear)] == [
+        (3, 8),
+        (8, 4),
+        (4, 2),
+    ]
+
+
+def test_the_networks_optimizers_and_normalizers_are_set_up_from_the_config(batch):
+    config = TD3Config(**TINY, actor_learning_rate=1e-3, critic_learning_rate=2e-3, weight_decay=0.05)
+    algo = ALGORITHMS["td3"](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    for optimizer, lr in ((algo.actor_optimizer, 1e-3), (algo.critic_optimizer, 2e-3)):
+        (group,) = optimizer.param_groups
+        assert (
+            isinstance(optimizer, torch.optim.AdamW) and group["lr"] == lr and group["weight_decay"] == 0.05
+        )
+    assert {id(p) for p in algo.actor_optimizer.param_groups[0]["params"]} == {
+        id(p) for p in algo.actor.parameters()
+    }
+    # the last actor layer starts small: actions near the default pose
+    last = algo.actor.net[-1]
+    assert (last.bias == 0).all() and last.weight.std().item() == pytest.approx(0.01, rel=0.5)
+    assert algo.actor.get_dummy_inputs()[0].shape == (1, OBS_DIMS["policy"])
+    # observe: the actor's normalizer sees the policy group, the critics' the critic group
+    algo.observe(batch.obs)
+    torch.testing.assert_close(algo.actor.normalizer.mean, batch.obs["policy"].mean(0))
+    torch.testing.assert_close(algo.critic.normalizer.mean, batch.obs["critic"].mean(0))
+    assert algo.actor.normalizer.count == algo.critic.normalizer.count == len(batch.rewards)
+    assert {type(m) for m in algo.checkpointed_modules()} == {TanhPolicy, Critics}
+
+
+def test_the_policy_is_bound_tanh_of_the_first_outputs_and_play_reads_the_policy_group(batch):
+    algo = ALGORITHMS["sac"](SACConfig(**TINY, action_bound=2.0), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    obs = batch.obs["policy"]
+    with torch.no_grad():
+        expected = 2.0 * torch.tanh(algo.actor.outputs(obs)[:, :NUM_ACTIONS])
+        torch.testing.assert_close(algo.actor(obs), expected)
+        play = PlayPolicy(algo.actor)
+        torch.testing.assert_close(play({"policy": obs, "critic": batch.obs["critic"]}), expected)
+        for exported in (play.as_jit(), play.as_onnx(verbose=False)):
+            assert exported is not algo.actor  # a copy: exporting leaves the live actor alone
+            torch.testing.assert_close(exported(obs), expected)
+        q = algo.critic(batch.obs["critic"], batch.actions)
+        assert q.shape == (2, len(obs))
+        torch.testing.assert_close(algo.critic.q1(batch.obs["critic"], batch.actions), q[0])
+
+
+def test_gradients_are_clipped_to_max_grad_norm(batch):
+    algo = ALGORITHMS["td3"](TD3Config(**TINY, max_grad_norm=1e-3), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo.update(batch)
+    norm = torch.cat([p.grad.flatten() for p in algo.critic.parameters()]).norm()
+    assert norm.item() == pytest.approx(1e-3, rel=1e-3)  # the unclipped norm is far larger

@@ -1,11 +1,19 @@
-"""Observation groups: layout, scale, noise, history; pushes; action delay in the env."""
+"""Observation terms by value, the height scan on a slope; groups: layout, scale, noise, history;
+pushes; action delay in the env."""
 
 from __future__ import annotations
 
+import math
+from types import SimpleNamespace
+
+import numpy as np
 import torch
 
 from locomotion.config import for_play, load_task
+from locomotion.env import observations as terms
 from locomotion.env.env import LocomotionEnv
+from locomotion.env.observations import height_scan
+from locomotion.terrain.heightmap import HeightMap
 
 N = 4
 
@@ -25,6 +33,9 @@ def test_scaled_terms_in_layout_order_with_history():
     ]
     frame = sum(s.size for s in layout)
     assert env.obs["policy"].shape == (N, 3 * frame)
+    assert env.observations.dims()["policy"] == 3 * frame and isinstance(
+        env.observations.dims()["policy"], int
+    )
     env.step(torch.zeros(N, 12))
     actions = torch.full((N, 12), 0.5)
     obs = env.step(actions).obs["policy"].reshape(N, 3, frame)
@@ -54,3 +65,54 @@ def test_action_delay_holds_targets_back():
     torch.testing.assert_close(targets[0], default.expand(N, -1))
     torch.testing.assert_close(targets[1], default.expand(N, -1))
     torch.testing.assert_close(targets[2], (default + env.sim.scene.robot.action_scale * 1.0).expand(N, -1))
+
+
+def test_height_scan_points_turn_with_the_base_yaw_on_a_slope():
+    # Ground h(x, y) = 0.5 x + 0.2 y, sampled every 0.1 m from (−1, −1): bilinear is exact on it.
+    x, y = np.meshgrid(np.arange(31) * 0.1 - 1, np.arange(31) * 0.1 - 1)  # [row = y, col = x]
+    ground = HeightMap(SimpleNamespace(heights=0.5 * x + 0.2 * y, origin=(-1.0, -1.0), resolution=0.1), "cpu")
+    yaws = torch.tensor([0.0, math.pi / 2])
+    zero = torch.zeros(2)
+    state = SimpleNamespace(
+        base_pos=torch.tensor([[0.0, 0.0, 1.0], [1.0, 0.5, 2.0]]),
+        base_quat=torch.stack([torch.cos(yaws / 2), zero, zero, torch.sin(yaws / 2)], dim=1),
+    )
+    env = SimpleNamespace(state=state, device="cpu", ground_height=ground.sample)
+    term = height_scan(env, size=(0.4, 0.2), resolution=0.2)
+    # Points p (forward, left) = (−0.2, −0.1), (−0.2, 0.1), (0, −0.1), (0, 0.1), (0.2, −0.1), (0.2, 0.1).
+    # Env 0 faces +x: world = p, scan = 1 − h(p): e.g. (0.2, −0.1) → 1 − (0.1 − 0.02) = 0.92.
+    # Env 1 faces +y: world = (1, 0.5) + (−p_y, p_x), scan = 2 − h: e.g. (0.2, −0.1) → (1.1, 0.7),
+    # h = 0.55 + 0.14 = 0.69, scan 1.31 (a frame turned the other way would give (0.9, 0.3): 1.49).
+    expected = torch.tensor([[1.12, 1.08, 1.02, 0.98, 0.92, 0.88], [1.39, 1.49, 1.35, 1.45, 1.31, 1.41]])
+    torch.testing.assert_close(term(env), expected)
+    assert height_scan(env)(env).shape == (2, 17 * 11)  # by default 1.6 m × 1.0 m every 0.1 m
+    # base_height samples the same ground under the base: 1 − h(0, 0) and 2 − h(1, 0.5) = 2 − 0.6.
+    torch.testing.assert_close(terms.base_height(env), torch.tensor([[1.0], [1.4]]))
+
+
+def test_observation_terms_by_value():
+    state = SimpleNamespace(
+        base_lin_vel=torch.tensor([[1.0, 2.0, 3.0]]),
+        base_ang_vel=torch.tensor([[4.0, 5.0, 6.0]]),
+        projected_gravity=torch.tensor([[0.0, 0.6, -0.8]]),
+        joint_pos=torch.tensor([[0.5, -0.5]]),
+        default_joint_pos=torch.tensor([0.1, -0.2]),
+        joint_vel=torch.tensor([[7.0, 8.0]]),
+        foot_contact=torch.tensor([[True, False, True]]),
+        base_pos=torch.tensor([[1.0, 2.0, 0.45]]),
+    )
+    env = SimpleNamespace(
+        state=state,
+        commands=SimpleNamespace(value=torch.tensor([[0.5, 0.0, -0.5]])),
+        actions=torch.tensor([[0.25, -0.75]]),
+        ground_height=lambda xy: torch.full(xy.shape[:-1], 0.1),
+    )
+    assert terms.base_lin_vel(env).tolist() == [[1.0, 2.0, 3.0]]
+    assert terms.base_ang_vel(env).tolist() == [[4.0, 5.0, 6.0]]
+    torch.testing.assert_close(terms.projected_gravity(env), torch.tensor([[0.0, 0.6, -0.8]]))
+    assert terms.velocity_commands(env).tolist() == [[0.5, 0.0, -0.5]]
+    torch.testing.assert_close(terms.joint_pos(env), torch.tensor([[0.4, -0.3]]))  # from the default pose
+    assert terms.joint_vel(env).tolist() == [[7.0, 8.0]]
+    assert terms.last_action(env).tolist() == [[0.25, -0.75]]
+    assert terms.foot_contact(env).tolist() == [[1.0, 0.0, 1.0]]
+    torch.testing.assert_close(terms.base_height(env), torch.tensor([[0.35]]))  # above the ground under it
