@@ -9,11 +9,12 @@ dotted path of the bad entry.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -157,3 +158,33 @@ def _build_dataclass(cls: Any, value: Any, where: str) -> Any:
 def _expect(ok: bool, expected: str, value: Any, where: str) -> None:
     if not ok:
         raise UserInputError(f"{where}: expected {expected}, got {value!r} ({type(value).__name__})")
+
+
+def resolve_annotation(term: Callable, parameter: inspect.Parameter) -> Any:
+    """A parameter's annotation as a type: postponed annotations (strings) are evaluated in the
+    term's module, which imports what they name (builtins, generics, `Annotated` and ranges)."""
+    annotation = parameter.annotation
+    if isinstance(annotation, str):
+        annotation = eval(annotation, vars(inspect.getmodule(term)))
+    return annotation
+
+
+def keyword_parameters(term: Callable) -> dict[str, inspect.Parameter]:
+    """A term's keyword-only parameters (a stateful term's are those of its `__init__`)."""
+    signature = inspect.signature(term.__init__ if inspect.isclass(term) else term)
+    return {p.name: p for p in signature.parameters.values() if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
+def check_params(term: Callable, params: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """Check `params` against the term's keyword-only parameters; return them converted."""
+    accepted = keyword_parameters(term)
+    for key in params:
+        if key not in accepted:
+            raise unknown_name("parameter", f"{where}.{key}", [f"{where}.{k}" for k in accepted])
+    kwargs = {}
+    for name, parameter in accepted.items():
+        if name in params:
+            kwargs[name] = convert(resolve_annotation(term, parameter), params[name], f"{where}.{name}")
+        elif parameter.default is inspect.Parameter.empty:
+            raise UserInputError(f"Missing parameter {where}.{name}")
+    return kwargs

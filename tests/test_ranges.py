@@ -19,13 +19,13 @@ import pytest
 from locomotion.config import TaskConfig, bundled_tasks, config_from_dict
 from locomotion.env.managers import check_terms
 from locomotion.env.observations import OBSERVATIONS
-from locomotion.env.registry import Registry, check_params, keyword_parameters, resolve_annotation
+from locomotion.env.registry import Registry
 from locomotion.env.rewards import REWARDS
 from locomotion.env.terminations import TERMINATIONS
 from locomotion.errors import UserInputError
 from locomotion.ranges import POSITIVE, Range, range_of
 from locomotion.robot import RobotDescriptor, bundled_robots
-from locomotion.typed import REST, build, read_toml
+from locomotion.typed import REST, build, check_params, keyword_parameters, read_toml, resolve_annotation
 
 
 def test_messages_name_the_key_the_value_and_the_range():

@@ -9,14 +9,13 @@ see `locomotion/ranges.py`); a task's parameters are checked against them, types
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable, Mapping
 from typing import Any, cast
 
 import torch
 
-from locomotion.errors import UserInputError, unknown_name
-from locomotion.typed import convert
+from locomotion.errors import unknown_name
+from locomotion.typed import check_params
 
 TermFn = Callable[[Any], torch.Tensor]
 
@@ -52,33 +51,3 @@ class Registry:
         if isinstance(term, type):  # a stateful term: its instances hold the state and are called
             return cast(TermFn, term(env, **kwargs))
         return lambda env: term(env, **kwargs)
-
-
-def resolve_annotation(term: Callable, parameter: inspect.Parameter) -> Any:
-    """A parameter's annotation as a type: postponed annotations (strings) are evaluated in the
-    term's module, which imports what they name (builtins, generics, `Annotated` and ranges)."""
-    annotation = parameter.annotation
-    if isinstance(annotation, str):
-        annotation = eval(annotation, vars(inspect.getmodule(term)))
-    return annotation
-
-
-def keyword_parameters(term: Callable) -> dict[str, inspect.Parameter]:
-    """A term's keyword-only parameters (a stateful term's are those of its `__init__`)."""
-    signature = inspect.signature(term.__init__ if inspect.isclass(term) else term)
-    return {p.name: p for p in signature.parameters.values() if p.kind is inspect.Parameter.KEYWORD_ONLY}
-
-
-def check_params(term: Callable, params: Mapping[str, Any], where: str) -> dict[str, Any]:
-    """Check `params` against the term's keyword-only parameters; return them converted."""
-    accepted = keyword_parameters(term)
-    for key in params:
-        if key not in accepted:
-            raise unknown_name("parameter", f"{where}.{key}", [f"{where}.{k}" for k in accepted])
-    kwargs = {}
-    for name, parameter in accepted.items():
-        if name in params:
-            kwargs[name] = convert(resolve_annotation(term, parameter), params[name], f"{where}.{name}")
-        elif parameter.default is inspect.Parameter.empty:
-            raise UserInputError(f"Missing parameter {where}.{name}")
-    return kwargs

@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from locomotion.env import rewards
-from locomotion.env.registry import check_params
 from locomotion.errors import UserInputError
+from locomotion.typed import check_params
 
 
 def crafted(**state) -> SimpleNamespace:
