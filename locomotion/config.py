@@ -122,11 +122,14 @@ class TerrainConfig:
     num_cols: Annotated[int, AT_LEAST_ONE] = 18  # columns, shared out among the types by `proportions`
     proportions: Annotated[dict[str, float], NON_NEGATIVE] = field(default_factory=lambda: {"flat": 1.0})
     border: Annotated[float, NON_NEGATIVE] = 2.0  # m of flat ground around the grid
-    resolution: Annotated[float, Range(gt=0, le="tile_size")] = 0.1  # m between heightfield samples
+    resolution: Annotated[float, Range(gt=0, le="tile_size")] = 0.05  # m between heightfield samples
     seed: Annotated[int, NON_NEGATIVE] = 0
     curriculum: bool = True  # promote/demote levels by distance walked; else spread uniformly
     # with the curriculum, robots start on levels 0..max_init_level
     max_init_level: Annotated[int, NON_NEGATIVE] = 3
+    # per tile type, [easiest, hardest] of its parameters, in place of the type's level table
+    # (`locomotion/terrain/tiles.py`), e.g. { stairs_up = { step_height = [0.0, 0.1] } }
+    level_ranges: Annotated[dict[str, dict[str, tuple[float, float]]], FINITE] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

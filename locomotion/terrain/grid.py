@@ -8,7 +8,8 @@ import numpy as np
 
 from locomotion.config import TerrainConfig
 from locomotion.errors import UserInputError, unknown_name
-from locomotion.terrain.tiles import TILE_TYPES
+from locomotion.terrain.tiles import TILE_TYPES, tile_params
+from locomotion.typed import check_params
 
 SPAWN_RADIUS = 0.5  # m: a robot spawns above the highest ground within this distance of a tile centre
 
@@ -71,12 +72,22 @@ def column_types(cfg: TerrainConfig) -> tuple[str, ...]:
     return tuple(names[int(np.searchsorted(bounds, (c + 0.5) / cfg.num_cols))] for c in range(cfg.num_cols))
 
 
+def level_params(cfg: TerrainConfig, name: str, difficulty: float) -> dict[str, float]:
+    """Tile type `name`'s checked parameters at `difficulty`, with the task's level ranges."""
+    if name not in TILE_TYPES:
+        raise unknown_name("terrain type", name, TILE_TYPES)
+    ranges = cfg.level_ranges.get(name, {})
+    return check_params(TILE_TYPES[name].make, tile_params(name, difficulty, ranges), f"terrain.{name}")
+
+
 def generate(cfg: TerrainConfig) -> Terrain:
     """The grid for `cfg`, the same for the same seed."""
     if cfg.num_levels < 1 or cfg.num_cols < 1:
         raise UserInputError(
             f"terrain needs at least one level and column, got {cfg.num_levels}, {cfg.num_cols}"
         )
+    for name in cfg.level_ranges:
+        level_params(cfg, name, 0.0)  # a type the grid may not use is checked too
     n = round(cfg.tile_size / cfg.resolution)
     b = round(cfg.border / cfg.resolution)
     types = column_types(cfg)
@@ -85,7 +96,8 @@ def generate(cfg: TerrainConfig) -> Terrain:
     for level in range(cfg.num_levels):
         difficulty = level / max(cfg.num_levels - 1, 1)
         for col, name in enumerate(types):
-            tile = TILE_TYPES[name](n, cfg.resolution, difficulty, rng)
+            params = level_params(cfg, name, difficulty)
+            tile = TILE_TYPES[name].make(n, cfg.resolution, rng, **params)
             heights[b + level * n : b + (level + 1) * n, b + col * n : b + (col + 1) * n] = tile
     origin = (-b * cfg.resolution + 0.5 * cfg.resolution, -b * cfg.resolution + 0.5 * cfg.resolution)
     return Terrain(heights.astype(np.float32), cfg.resolution, origin, cfg.tile_size, cfg.num_levels, types)

@@ -1,26 +1,57 @@
-"""Tile types: each fills one square tile's heights (m) for a difficulty d in [0, 1].
+"""Tile types: each fills one square tile's heights (m) from its parameters, and a level table maps a
+difficulty d in [0, 1] to the parameters that grow harder.
 
-A tile function is `(n, resolution, difficulty, rng) -> heights [n, n]`, registered by name. Index
-[i, j] is the sample at local (x, y) = (j, i) · resolution. Types with a platform keep a flat square
-of side PLATFORM at the centre, where robots spawn.
+A tile function is `(n, resolution, rng, *, params) -> heights [n, n]`, registered by name with its
+level table: `{parameter: (easiest, hardest)}`, linear in d; parameters outside the table keep the
+function's defaults. Index [i, j] is the sample at local (x, y) = (j + 0.5, i + 0.5) · resolution.
+Types with a platform keep a flat square of side PLATFORM at the centre, where robots spawn.
+
+Sizes hold at the surface a foot meets. MuJoCo's heightfield is linear between samples, so a wall
+slopes over one sample: a raised face (a stone's top, a raised box's top) spans its samples'
+outermost centres, a sunk face's opening (a gap, a pit) the raised samples on either side of it.
+Sizes are whole samples: they are rounded to the resolution.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Annotated, Any
 
 import numpy as np
 
+from locomotion.errors import UserInputError
+from locomotion.ranges import NON_NEGATIVE, POSITIVE, Range
+
 PLATFORM = 2.0  # m, side of the flat spawn square at a tile's centre
-STEP_WIDTH = 0.3  # m, tread of the pyramid stairs
+PIT_DEPTH = 1.0  # m below the stones
+OBSTACLES = 40  # boxes per obstacles tile
+OBSTACLE_SIDES = (0.5, 2.0)  # m, the range of a box's sides
 
-TileFn = Callable[[int, float, float, np.random.Generator], np.ndarray]
-TILE_TYPES: dict[str, TileFn] = {}
+TileFn = Callable[..., np.ndarray]
 
 
-def register(fn: TileFn) -> TileFn:
-    TILE_TYPES[fn.__name__] = fn
-    return fn
+@dataclass(frozen=True)
+class TileType:
+    make: TileFn
+    levels: dict[str, tuple[float, float]]  # parameter -> (easiest, hardest), linear in difficulty
+
+
+TILE_TYPES: dict[str, TileType] = {}
+
+
+def register(**levels: tuple[float, float]) -> Callable[[TileFn], TileFn]:
+    def add(fn: TileFn) -> TileFn:
+        TILE_TYPES[fn.__name__] = TileType(fn, levels)
+        return fn
+
+    return add
+
+
+def samples(length: float, resolution: float) -> int:
+    """A length in whole samples."""
+    return round(length / resolution)
 
 
 def edge_distance(n: int, resolution: float) -> np.ndarray:
@@ -40,84 +71,133 @@ def _platform(n: int, resolution: float) -> np.ndarray:
     return edge_distance(n, resolution) >= n * resolution / 2 - PLATFORM / 2
 
 
-@register
-def flat(n, resolution, difficulty, rng):
+@register()
+def flat(n, resolution, rng):
     return np.zeros((n, n))
 
 
-@register
-def random_rough(n, resolution, difficulty, rng):
-    """Uniform noise of amplitude 0.02 m (easiest) to 0.10 m (hardest) at every sample."""
-    amplitude = 0.02 + 0.08 * difficulty
-    return rng.uniform(-amplitude, amplitude, (n, n))
+@register(amplitude=(0.02, 0.10))
+def random_rough(
+    n,
+    resolution,
+    rng,
+    *,
+    amplitude: Annotated[float, NON_NEGATIVE],
+    spacing: Annotated[float, POSITIVE] = 0.1,
+):
+    """Heights uniform in ±amplitude on a lattice every `spacing` m, linear in between (one sample
+    per lattice point when the resolution is the spacing)."""
+    k = max(samples(spacing, resolution), 1)
+    lattice = rng.uniform(-amplitude, amplitude, (n // k + 2, n // k + 2))
+    at = np.arange(n) / k  # every sample's position in lattice steps
+    x0, t = at.astype(int), at % 1
+    rows = lattice[:, x0] * (1 - t) + lattice[:, x0 + 1] * t  # along x: [lattice rows, n]
+    return rows[x0] * (1 - t)[:, None] + rows[x0 + 1] * t[:, None]
 
 
-def slope(difficulty: float) -> float:
-    """Gradient (rise/run) of the pyramid slopes: 0 to 0.4 (22°)."""
-    return 0.4 * difficulty
+@register(degrees=(0.0, 22.0))
+def slope_up(n, resolution, rng, *, degrees: Annotated[float, Range(ge=0, lt=90)]):
+    """A pyramid rising at `degrees` from the rim to the central platform."""
+    return math.tan(math.radians(degrees)) * _ramp(n, resolution)
 
 
-@register
-def slope_up(n, resolution, difficulty, rng):
-    """A pyramid rising at `slope(d)` from the rim to the central platform."""
-    return slope(difficulty) * _ramp(n, resolution)
-
-
-@register
-def slope_down(n, resolution, difficulty, rng):
+@register(degrees=(0.0, 22.0))
+def slope_down(n, resolution, rng, *, degrees: Annotated[float, Range(ge=0, lt=90)]):
     """An inverted pyramid: the platform at the bottom."""
-    return -slope_up(n, resolution, difficulty, rng)
+    return -slope_up(n, resolution, rng, degrees=degrees)
 
 
-def step_height(difficulty: float) -> float:
-    """Riser of the pyramid stairs: 0.05 m to 0.23 m."""
-    return 0.05 + 0.18 * difficulty
+@register(step_height=(0.05, 0.23))
+def stairs_up(
+    n,
+    resolution,
+    rng,
+    *,
+    step_height: Annotated[float, NON_NEGATIVE],
+    step_width: Annotated[float, POSITIVE] = 0.3,
+):
+    """Square rings of tread `step_width`, each `step_height` above the one outside it. A riser
+    slopes over the one sample astride its edge, so a tread's flat part is step_width − resolution."""
+    return step_height * np.floor(_ramp(n, resolution) / step_width + 1e-9)
 
 
-@register
-def stairs_up(n, resolution, difficulty, rng):
-    """Square rings of tread STEP_WIDTH, each `step_height(d)` above the one outside it."""
-    return step_height(difficulty) * np.floor(_ramp(n, resolution) / STEP_WIDTH + 1e-9)
+@register(step_height=(0.05, 0.23))
+def stairs_down(
+    n,
+    resolution,
+    rng,
+    *,
+    step_height: Annotated[float, NON_NEGATIVE],
+    step_width: Annotated[float, POSITIVE] = 0.3,
+):
+    return -stairs_up(n, resolution, rng, step_height=step_height, step_width=step_width)
 
 
-@register
-def stairs_down(n, resolution, difficulty, rng):
-    return -stairs_up(n, resolution, difficulty, rng)
+def box(heights: np.ndarray, row: int, col: int, rows: int, cols: int, z: float) -> None:
+    """Raise (z > 0) or sink (z < 0) a box whose face at the surface spans `rows` × `cols` sample
+    steps from sample [row, col]: a raised box covers those steps' end samples too, a sunk box only
+    the samples strictly inside them, so that its opening is the face."""
+    inset = 1 if z < 0 else 0
+    heights[row + inset : row + rows + 1 - inset, col + inset : col + cols + 1 - inset] = z
 
 
-@register
-def obstacles(n, resolution, difficulty, rng):
-    """40 boxes of 0.5–2 m sides, each raised or sunk by up to 0.05–0.20 m; the platform stays clear."""
+@register(height=(0.05, 0.20))
+def obstacles(n, resolution, rng, *, height: Annotated[float, Range(ge=0.05)]):
+    """OBSTACLES boxes with sides of OBSTACLE_SIDES m at the surface, each raised or sunk by 0.05 m
+    to `height`, overlapping where they fall; the platform stays clear."""
     heights = np.zeros((n, n))
-    max_height = 0.05 + 0.15 * difficulty
-    for _ in range(40):
-        w, h = rng.integers(round(0.5 / resolution), round(2.0 / resolution) + 1, size=2)
-        i, j = rng.integers(0, n - h), rng.integers(0, n - w)
-        heights[i : i + h, j : j + w] = rng.choice([-1.0, 1.0]) * rng.uniform(0.05, max_height)
+    low, high = (samples(side, resolution) for side in OBSTACLE_SIDES)
+    for _ in range(OBSTACLES):
+        rows, cols = rng.integers(low, high + 1, size=2)
+        row, col = rng.integers(0, n - rows), rng.integers(0, n - cols)
+        box(heights, row, col, rows, cols, rng.choice([-1.0, 1.0]) * rng.uniform(0.05, height))
     heights[_platform(n, resolution)] = 0.0
     return heights
 
 
-@register
-def stepping_stones(n, resolution, difficulty, rng):
-    """Square stones (1.5 m down to 0.5 m) separated by gaps (0.05 m up to 0.5 m) over 1 m deep pits.
-
-    The heightfield's triangles slope a pit's walls over one sample, so a gap of k samples opens
-    (k + 1) · resolution wide at the surface.
-    """
-    stone = 1.5 - 1.0 * difficulty
-    gap = 0.05 + 0.45 * difficulty
-    position = (np.arange(n) + 0.5) * resolution
-    on_stone = np.remainder(position, stone + gap) < stone
-    heights = np.where(on_stone[None, :] & on_stone[:, None], 0.0, -1.0)
+@register(stone=(1.5, 0.5), gap=(0.1, 0.5))
+def stepping_stones(
+    n,
+    resolution,
+    rng,
+    *,
+    stone: Annotated[float, POSITIVE],
+    gap: Annotated[float, POSITIVE],
+):
+    """Square stones of side `stone` (the flat top), `gap` apart at the surface, over pits
+    PIT_DEPTH deep; from the rim, every stone + gap. A gap needs a pit sample between two stone
+    edges, so at least 2 samples."""
+    top, between = samples(stone, resolution), samples(gap, resolution)
+    if between < 2:
+        raise UserInputError(
+            f"stepping_stones gap {gap} m is less than 2 samples of the heightfield's {resolution} m "
+            "(set a finer terrain.resolution)"
+        )
+    on_stone = np.arange(n) % (top + between) <= top  # a stone's top spans `top` sample steps
+    heights = np.where(on_stone[None, :] & on_stone[:, None], 0.0, -PIT_DEPTH)
     heights[_platform(n, resolution)] = 0.0
     return heights
 
 
-@register
-def wave(n, resolution, difficulty, rng):
-    """h = A (sin(2πx/λ) + sin(2πy/λ)) / 2 with λ = 2 m and A from 0.05 m to 0.20 m."""
-    amplitude, wavelength = 0.05 + 0.15 * difficulty, 2.0
+@register(amplitude=(0.05, 0.20))
+def wave(
+    n,
+    resolution,
+    rng,
+    *,
+    amplitude: Annotated[float, NON_NEGATIVE],
+    wavelength: Annotated[float, POSITIVE] = 2.0,
+):
+    """h = A (sin(2πx/λ) + sin(2πy/λ)) / 2."""
     x = (np.arange(n) + 0.5) * resolution
     k = 2 * np.pi / wavelength
     return amplitude * 0.5 * (np.sin(k * x)[None, :] + np.sin(k * x)[:, None])
+
+
+def tile_params(
+    name: str, difficulty: float, overrides: dict[str, tuple[float, float]] | None = None
+) -> dict[str, Any]:
+    """The parameters of tile type `name` at `difficulty`: its level table, with `overrides`
+    (parameter -> (easiest, hardest)) in place of its entries."""
+    table = TILE_TYPES[name].levels | (overrides or {})
+    return {key: low + (high - low) * difficulty for key, (low, high) in table.items()}

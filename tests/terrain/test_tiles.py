@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from locomotion.errors import UserInputError
 from locomotion.terrain import tiles
 from locomotion.terrain.grid import column_types, generate
 
-RES, N = 0.1, 80  # an 8 m tile
+RES, N = 0.1, 80  # an 8 m tile, at the resolution these hand-worked values assume
 RNG = np.random.default_rng(0)
 
 
@@ -20,45 +22,62 @@ def along_x(heights: np.ndarray, distance_from_rim: float) -> float:
 
 
 def test_stairs_rise_one_step_per_tread():
-    d = 0.5
-    riser = 0.05 + 0.18 * d
-    stairs = tiles.stairs_up(N, RES, d, RNG)
+    riser = 0.14
+    stairs = tiles.stairs_up(N, RES, RNG, step_height=riser)
     assert along_x(stairs, 0.05) == 0.0  # the rim
     assert along_x(stairs, 0.35) == pytest.approx(riser)  # first tread begins 0.3 m in
     assert along_x(stairs, 1.25) == pytest.approx(4 * riser)
     assert along_x(stairs, 2.95) == pytest.approx(9 * riser)
     assert along_x(stairs, 4.0) == pytest.approx(10 * riser)  # the central 2 m platform: 3 m / 0.3 m treads
-    np.testing.assert_allclose(tiles.stairs_down(N, RES, d, RNG), -stairs)
+    np.testing.assert_allclose(tiles.stairs_down(N, RES, RNG, step_height=riser), -stairs)
 
 
 def test_slopes_have_their_gradient_and_a_flat_top():
-    d = 0.75
-    slope = tiles.slope_up(N, RES, d, RNG)
-    gradient = (along_x(slope, 2.05) - along_x(slope, 0.05)) / 2.0
-    assert gradient == pytest.approx(0.4 * d)
-    assert along_x(slope, 3.5) == along_x(slope, 4.5) == pytest.approx(0.4 * d * 3.0)  # platform at 3 m up
-    assert slope[0, 0] == pytest.approx(0.4 * d * 0.05)  # the corner sample's centre is 5 cm in
-    np.testing.assert_allclose(tiles.slope_down(N, RES, d, RNG), -slope)
+    gradient = 0.3  # tan(16.7°)
+    slope = tiles.slope_up(N, RES, RNG, degrees=math.degrees(math.atan(gradient)))
+    assert (along_x(slope, 2.05) - along_x(slope, 0.05)) / 2.0 == pytest.approx(gradient)
+    assert along_x(slope, 3.5) == along_x(slope, 4.5) == pytest.approx(gradient * 3.0)  # platform at 3 m up
+    assert slope[0, 0] == pytest.approx(gradient * 0.05)  # the corner sample's centre is 5 cm in
+    np.testing.assert_allclose(
+        tiles.slope_down(N, RES, RNG, degrees=16.7), -tiles.slope_up(N, RES, RNG, degrees=16.7)
+    )
 
 
 def test_easiest_tiles_are_gentle_and_hardest_are_hard():
-    for name in ("slope_up", "stairs_up", "random_rough", "wave"):
-        easy = np.abs(tiles.TILE_TYPES[name](N, RES, 0.0, np.random.default_rng(1))).max()
-        hard = np.abs(tiles.TILE_TYPES[name](N, RES, 1.0, np.random.default_rng(1))).max()
+    for name in ("slope_up", "stairs_up", "random_rough", "wave", "obstacles"):
+        tile = tiles.TILE_TYPES[name]
+        easy = np.abs(tile.make(N, RES, np.random.default_rng(1), **tiles.tile_params(name, 0.0))).max()
+        hard = np.abs(tile.make(N, RES, np.random.default_rng(1), **tiles.tile_params(name, 1.0))).max()
         assert hard > easy, name
-    rough = tiles.random_rough(N, RES, 1.0, RNG)
-    assert np.abs(rough).max() <= 0.10
+
+
+def test_level_tables_interpolate_and_ranges_replace_their_entries():
+    assert tiles.tile_params("stepping_stones", 0.25) == pytest.approx({"stone": 1.25, "gap": 0.2})
+    assert tiles.tile_params("stairs_up", 0.5, {"step_height": (0.0, 0.1)}) == {"step_height": 0.05}
+    assert tiles.tile_params("flat", 1.0) == {}
 
 
 def test_stepping_stones_sit_over_pits_and_keep_the_platform():
-    stones = tiles.stepping_stones(N, RES, 1.0, RNG)  # 0.5 m stones, 0.5 m gaps
+    stones = tiles.stepping_stones(N, RES, RNG, stone=0.5, gap=0.5)
     assert set(np.unique(stones)) == {-1.0, 0.0}
     assert (stones[35:45, 35:45] == 0).all()  # the platform
-    assert stones[2, 2] == 0.0 and stones[2, 7] == -1.0  # (x, y) = (0.25, 0.25) m: a stone; x = 0.75 m: a gap
+    # samples 0-5 are a stone (its top 0.5 m from the first centre to the last), 6-9 a pit, 10 a stone
+    assert (stones[2, :6] == 0).all() and (stones[2, 6:10] == -1).all() and stones[2, 10] == 0
+    with pytest.raises(UserInputError, match=r"stepping_stones gap 0.1 m is less than 2 samples"):
+        tiles.stepping_stones(N, RES, RNG, stone=0.5, gap=0.1)
+
+
+def test_a_raised_box_tops_and_a_sunk_box_opens_at_its_size():
+    heights = np.zeros((8, 8))
+    tiles.box(heights, 1, 1, 3, 2, 0.2)  # raised: samples 1-4 x 1-3, so the top spans 3 x 2 steps
+    assert (heights[1:5, 1:4] == 0.2).all() and heights.sum() == pytest.approx(12 * 0.2)
+    heights = np.zeros((8, 8))
+    tiles.box(heights, 1, 1, 3, 2, -0.2)  # sunk: samples 2-3 x 2, so the opening spans 3 x 2 steps
+    assert (heights[2:4, 2] == -0.2).all() and heights.sum() == pytest.approx(2 * -0.2)
 
 
 def test_wave_is_a_sum_of_sines():
-    wave = tiles.wave(N, RES, 0.0, RNG)
+    wave = tiles.wave(N, RES, RNG, amplitude=0.05)
     x = 0.55  # sample 5's centre
     expected = 0.05 * 0.5 * (np.sin(2 * np.pi * x / 2.0) + np.sin(2 * np.pi * 0.05 / 2.0))
     assert wave[0, 5] == pytest.approx(expected)
@@ -66,7 +85,12 @@ def test_wave_is_a_sum_of_sines():
 
 def test_grid_layout_border_and_determinism():
     cfg = TerrainConfig(
-        kind="grid", num_levels=3, num_cols=4, border=1.0, proportions={"flat": 1, "stairs_up": 1}
+        kind="grid",
+        num_levels=3,
+        num_cols=4,
+        border=1.0,
+        resolution=RES,
+        proportions={"flat": 1, "stairs_up": 1},
     )
     terrain = generate(cfg)
     b = 10  # border samples
@@ -86,3 +110,16 @@ def test_column_shares_follow_the_proportions_and_names_are_checked():
     assert column_types(cfg).count("wave") == 8
     with pytest.raises(UserInputError, match=r"Unknown terrain type 'stairs'. Did you mean 'stairs_up'"):
         column_types(TerrainConfig(kind="grid", proportions={"stairs": 1.0}))
+
+
+def test_level_ranges_are_checked_against_the_tile_types():
+    def grid(ranges):
+        return generate(TerrainConfig(kind="grid", num_levels=2, num_cols=1, level_ranges=ranges))
+
+    assert grid({"flat": {}}).heights.max() == 0  # a type the grid does not use is still checked
+    with pytest.raises(UserInputError, match=r"Unknown terrain type 'stair'"):
+        grid({"stair": {"step_height": (0.0, 0.1)}})
+    with pytest.raises(UserInputError, match=r"Unknown parameter 'terrain.stairs_up.riser'"):
+        grid({"stairs_up": {"riser": (0.0, 0.1)}})
+    with pytest.raises(UserInputError, match=r"^terrain.stairs_up.step_height must be >= 0, got -0.1$"):
+        grid({"stairs_up": {"step_height": (-0.1, 0.1)}})
