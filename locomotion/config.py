@@ -127,6 +127,8 @@ class TerrainConfig:
     curriculum: bool = True  # promote/demote levels by distance walked; else spread uniformly
     # with the curriculum, robots start on levels 0..max_init_level
     max_init_level: Annotated[int, NON_NEGATIVE] = 3
+    # the share of robots that solve the top level sent to a random level; the others stay on top
+    top_level_restart: Annotated[float, FRACTION] = 1.0
     # per tile type, [easiest, hardest] of its parameters, in place of the type's level table
     # (`locomotion/terrain/tiles.py`), e.g. { stairs_up = { step_height = [0.0, 0.1] } }
     level_ranges: Annotated[dict[str, dict[str, tuple[float, float]]], FINITE] = field(default_factory=dict)

@@ -15,16 +15,19 @@ def next_levels(
     tile_size: float,
     num_levels: int,
     random_level: torch.Tensor,
+    restart: torch.Tensor,
 ) -> torch.Tensor:
     """Levels [N] after an episode in which each robot walked `distance` [N] of `commanded` [N] m.
 
     Up a level past half a tile; down a level below half the commanded distance (never below 0);
-    robots that climb past the top level go to `random_level` [N].
+    robots that climb past the top level go to `random_level` [N] where `restart` [N] holds, and
+    stay on the top level where it does not.
     """
     up = distance > tile_size / 2
     down = (distance < 0.5 * commanded) & ~up
     level = (level + up.long() - down.long()).clamp(min=0)
-    return torch.where(level >= num_levels, random_level, level)
+    solved = level >= num_levels
+    return torch.where(solved & restart, random_level, level.clamp(max=num_levels - 1))
 
 
 class TerrainCurriculum:
@@ -61,7 +64,11 @@ class TerrainCurriculum:
             return
         random_level = self._random_levels(len(mask), self.num_levels)
         if self.cfg.curriculum:
-            new = next_levels(self.level, distance, commanded, self.tile_size, self.num_levels, random_level)
+            draw = torch.rand(len(mask), device=mask.device, generator=self._generator)
+            restart = draw < self.cfg.top_level_restart
+            new = next_levels(
+                self.level, distance, commanded, self.tile_size, self.num_levels, random_level, restart
+            )
         else:
             new = random_level  # spread uniformly over the levels
         self.level.copy_(torch.where(mask, new, self.level))
@@ -81,9 +88,10 @@ class TerrainCurriculum:
         self.pinned = True
 
     def log(self) -> dict[str, torch.Tensor]:
-        """Mean level and the share of envs on each level."""
+        """Mean level, the share of envs on the top two levels and on each level."""
         levels = torch.arange(self.num_levels, device=self.level.device)
         shares = (self.level[:, None] == levels).float().mean(dim=0)  # [L]; bincount would sync
-        return {"Curriculum/mean_level": self.level.float().mean()} | {
-            f"Curriculum/level_{k}": share for k, share in enumerate(shares)
-        }
+        return {
+            "Curriculum/mean_level": self.level.float().mean(),
+            "Curriculum/top_two_share": shares[-2:].sum(),
+        } | {f"Curriculum/level_{k}": share for k, share in enumerate(shares)}

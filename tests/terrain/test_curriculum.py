@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import mujoco
+import pytest
 import torch
 
 from locomotion.config import TerrainConfig
@@ -18,23 +19,63 @@ def test_promote_demote_and_wrap():
     walked = torch.tensor([4.5, 2.0, 1.0, 0.0, 5.0, 4.0])  # m; half a tile is 4 m
     commanded = torch.tensor([10.0, 3.0, 3.0, 10.0, 10.0, 20.0])  # m; half of it is the demote bar
     random_level = torch.tensor([7, 7, 7, 7, 2, 7])
-    new = next_levels(level, walked, commanded, tile_size=8.0, num_levels=10, random_level=random_level)
+    restart = torch.ones(6, dtype=torch.bool)
+    new = next_levels(level, walked, commanded, 8.0, 10, random_level, restart)
     # farther than 4 m: up; 2 of 3 m: stays; 1 of 3 m: down; level 0 cannot go lower;
     # past the top: a random level; exactly half a tile is not farther than it, 4 of 20 m: down
     assert new.tolist() == [4, 3, 2, 0, 2, 4]
+    # without a restart, the solver of the top level stays on it; the others move as before
+    assert next_levels(level, walked, commanded, 8.0, 10, random_level, ~restart).tolist() == [
+        4,
+        3,
+        2,
+        0,
+        9,
+        4,
+    ]
+
+
+def settle(num_levels: int, top_level_restart: float) -> tuple[float, float]:
+    """Mean level and share on the top two levels of 20000 robots promoted every episode, averaged
+    over episodes 100-300, when top-level solvers restart with probability `top_level_restart`."""
+    n, generator = 20000, torch.Generator().manual_seed(0)
+    level, means, top_two = torch.randint(0, 5, (n,), generator=generator), [], []
+    far = torch.full((n,), 10.0)  # every robot walks more than half a tile, every episode
+    for _ in range(300):
+        random_level = torch.randint(0, num_levels, (n,), generator=generator)
+        restart = torch.rand(n, generator=generator) < top_level_restart
+        level = next_levels(level, far, far, 8.0, num_levels, random_level, restart)
+        means.append(level.float().mean().item())
+        top_two.append((level >= num_levels - 2).float().mean().item())
+    return sum(means[100:]) / 200, sum(top_two[100:]) / 200
 
 
 def test_a_policy_promoted_every_episode_settles_at_two_thirds_of_the_top_level():
     # Restarts are uniform, so level k holds the robots that restarted at or below it: its share is
-    # ∝ k + 1, and the mean is Σ k (k + 1) / Σ (k + 1) = 2 (L − 1) / 3, i.e. 6 for 10 levels.
-    n, num_levels, generator = 20000, 10, torch.Generator().manual_seed(0)
-    level, means = torch.randint(0, 5, (n,), generator=generator), []
-    far = torch.full((n,), 10.0)  # every robot walks more than half a tile, every episode
-    for _ in range(300):
-        restart = torch.randint(0, num_levels, (n,), generator=generator)
-        level = next_levels(level, far, far, tile_size=8.0, num_levels=num_levels, random_level=restart)
-        means.append(level.float().mean().item())
-    assert abs(sum(means[100:]) / 200 - 2 * (num_levels - 1) / 3) < 0.02
+    # ∝ k + 1, and the mean is Σ k (k + 1) / Σ (k + 1) = 2 (L − 1) / 3, i.e. 6 for 10 levels; the
+    # top two levels hold (9 + 10) / 55 = 0.345 of the robots.
+    mean, top_two = settle(10, top_level_restart=1.0)
+    assert abs(mean - 6.0) < 0.02 and abs(top_two - 19 / 55) < 0.005
+
+
+def test_top_level_solvers_that_stay_hold_the_top_levels():
+    # With restart probability p, level k < L − 1 holds (k + 1) p π / L and the top level π, so
+    # π = 1 / (1 + p (L − 1) / 2). For L = 10, p = 0.5: π = 1 / 3.25 = 0.3077, level 8 holds
+    # 9 · 0.5 π / 10 = 0.1385 (top two: 0.4462), and the mean is 0.5 π / 10 · Σ k (k + 1) + 9 π
+    # = 0.01538 · 240 + 2.769 = 6.462.
+    mean, top_two = settle(10, top_level_restart=0.5)
+    assert abs(mean - 6.462) < 0.02 and abs(top_two - 0.4462) < 0.005
+    assert settle(10, top_level_restart=0.0) == (9.0, 1.0)  # p = 0: every robot ends on the top level
+
+
+def test_the_log_holds_the_mean_level_and_the_share_on_the_top_two_levels():
+    terrain = generate(TerrainConfig(kind="grid", num_levels=10, num_cols=2))
+    curriculum = TerrainCurriculum(terrain, TerrainConfig(), 5, "cpu", torch.Generator())
+    curriculum.level.copy_(torch.tensor([9, 8, 7, 0, 9]))
+    log = curriculum.log()
+    assert log["Curriculum/mean_level"] == pytest.approx(33 / 5)
+    assert log["Curriculum/top_two_share"] == pytest.approx(3 / 5)
+    assert log["Curriculum/level_9"] == pytest.approx(2 / 5)
 
 
 def test_curriculum_off_spreads_robots_over_levels():
