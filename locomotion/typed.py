@@ -181,10 +181,12 @@ def check_params(term: Callable, params: Mapping[str, Any], where: str) -> dict[
     for key in params:
         if key not in accepted:
             raise unknown_name("parameter", f"{where}.{key}", [f"{where}.{k}" for k in accepted])
-    kwargs = {}
-    for name, parameter in accepted.items():
-        if name in params:
-            kwargs[name] = convert(resolve_annotation(term, parameter), params[name], f"{where}.{name}")
-        elif parameter.default is inspect.Parameter.empty:
+    kwargs = {
+        name: convert(resolve_annotation(term, parameter), params[name], f"{where}.{name}")
+        for name, parameter in accepted.items()
+        if name in params
+    }
+    for name, parameter in accepted.items():  # after the values given, so that a bad one is named first
+        if name not in params and parameter.default is inspect.Parameter.empty:
             raise UserInputError(f"Missing parameter {where}.{name}")
     return kwargs

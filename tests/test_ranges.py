@@ -25,6 +25,7 @@ from locomotion.env.terminations import TERMINATIONS
 from locomotion.errors import UserInputError
 from locomotion.ranges import POSITIVE, Range, range_of
 from locomotion.robot import RobotDescriptor, bundled_robots
+from locomotion.terrain.tiles import TILE_TYPES
 from locomotion.typed import REST, build, check_params, keyword_parameters, read_toml, resolve_annotation
 
 
@@ -94,7 +95,7 @@ def _numeric_fields(
         elif isinstance(value, dict) and value and dataclasses.is_dataclass(next(iter(value.values()))):
             for key, item in value.items():
                 yield from _numeric_fields(item, (*path, f.name, key))
-        elif _has_numbers(tp):
+        elif _has_numbers(tp) and value != {}:  # an empty table holds no numbers to refuse
             yield (*path, f.name), tp, value, table
 
 
@@ -220,9 +221,16 @@ REGISTRIES: list[tuple[str, Registry]] = [
 
 @pytest.mark.parametrize(("where", "registry"), REGISTRIES, ids=[r.kind for _, r in REGISTRIES])
 def test_every_numeric_term_parameter_refuses_values_outside_its_range(where, registry):
+    assert _refused_parameters(where, {name: registry.get(name) for name in registry.names()}) > 0
+
+
+def test_every_numeric_tile_parameter_refuses_values_outside_its_range():
+    assert _refused_parameters("terrain", {name: tile.make for name, tile in TILE_TYPES.items()}) > 20
+
+
+def _refused_parameters(where: str, terms: dict[str, Any]) -> int:
     checked = 0
-    for name in registry.names():
-        term = registry.get(name)
+    for name, term in terms.items():
         for parameter in keyword_parameters(term).values():
             tp = resolve_annotation(term, parameter)
             if not _has_numbers(tp):
@@ -233,7 +241,7 @@ def test_every_numeric_term_parameter_refuses_values_outside_its_range(where, re
                 with pytest.raises(UserInputError, match=f"^{key}"):
                     check_params(term, {parameter.name: _plain(bad)}, f"{where}.{name}")
                 checked += 1
-    assert checked > 0
+    return checked
 
 
 def test_term_parameter_ranges_are_checked_with_the_task():
