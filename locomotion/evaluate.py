@@ -13,7 +13,7 @@ from typing import Any
 
 import torch
 
-from locomotion.config import TaskConfig, for_play
+from locomotion.config import TaskConfig, TerrainConfig, for_play
 from locomotion.deploy import command_label, format_table
 from locomotion.env.env import LocomotionEnv, StepResult
 from locomotion.errors import UserInputError
@@ -22,7 +22,7 @@ from locomotion.plots import save_heatmaps
 from locomotion.policy import load_policy
 from locomotion.rollout import Recorder
 from locomotion.sim.capture import CapturedStep
-from locomotion.terrain.grid import column_types
+from locomotion.terrain.grid import column_types, level_params
 
 
 class TrackingMetrics:
@@ -241,6 +241,44 @@ def terrain_matrix(
             }
         )
     return rows
+
+
+def held_out(
+    task: TaskConfig,
+    checkpoint: Path,
+    terrains: dict[str, TerrainConfig],
+    envs_per_terrain: int | None,
+    device: str | None,
+    graph: bool = True,
+) -> list[dict]:
+    """The terrain matrix's walk on each held-out terrain (spec -> one-tile terrain, see
+    `locomotion.terrain.held_out`): one row per spec with its tile parameters, success_rate,
+    fall_rate, distance_m and the tracking errors."""
+    rows = []
+    for spec, terrain in terrains.items():
+        (cell,) = terrain_matrix(
+            dataclasses.replace(task, terrain=terrain), checkpoint, envs_per_terrain, device, graph
+        )
+        name = cell.pop("type")
+        del cell["level"]
+        rows.append({"terrain": spec, "params": level_params(terrain, name, 0.0), **cell})
+    return rows
+
+
+def format_held_out(task: TaskConfig, checkpoint: Path, rows: list[dict]) -> str:
+    spec = task.eval
+    vx, vy, wz = spec.terrain_command
+    lines = [
+        f"held-out terrains {task.name}  checkpoint {checkpoint}  command ({vx:g}, {vy:g}, {wz:g}) "
+        f"for {spec.terrain_duration_s:g} s",
+        f"{'terrain':>36}  success  falls  distance m  lin-vel err",
+    ]
+    for r in rows:
+        lines.append(
+            f"{r['terrain']:>36}  {r['success_rate']:7.2f}  {r['fall_rate']:5.2f}  {r['distance_m']:10.2f}  "
+            f"{r['lin_vel_error']:11.3f}"
+        )
+    return "\n".join(lines)
 
 
 def json_text(data: Any) -> str:

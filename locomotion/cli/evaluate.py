@@ -18,12 +18,15 @@ from locomotion.cli.runs import TARGET_HELP, task_and_checkpoint
 from locomotion.evaluate import (
     eval_env,
     evaluate,
+    format_held_out,
     format_report,
+    held_out,
     json_text,
     save_terrain_matrix,
     terrain_matrix,
 )
 from locomotion.sim.device import resolve_device
+from locomotion.terrain.held_out import held_out_terrain
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -34,7 +37,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Each env follows one of the task's [eval] commands (round robin) for duration_s, "
         "without randomization: lin-vel and yaw-rate errors, fall rate and episode length. With "
         "--terrain-matrix, robots walk eval.terrain_command on every tile type x level instead: "
-        "success rate, distance and tracking error per cell, as CSV, JSON and a heatmap.",
+        "success rate, distance and tracking error per cell, as CSV, JSON and a heatmap. With "
+        "--terrain, they walk it on held-out terrains: one tile each, parameters of your choosing.",
     )
     p.add_argument("task", metavar="TASK_OR_RUN", help=TARGET_HELP)
     p.add_argument(
@@ -46,7 +50,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--json", type=Path, default=None, help="where to write the report (default: eval-<task>.json)"
     )
-    p.add_argument("--terrain-matrix", action="store_true", help="evaluate every terrain type x difficulty")
+    terrain = p.add_mutually_exclusive_group()
+    terrain.add_argument(
+        "--terrain-matrix", action="store_true", help="evaluate every terrain type x difficulty"
+    )
+    terrain.add_argument(
+        "--terrain",
+        action="append",
+        default=[],
+        metavar="TYPE:PARAM=VALUE,...",
+        help="walk the terrain matrix's command on one tile of TYPE with these parameters, e.g. "
+        "stairs_up:step_height=0.18 (the others: the level table's easiest); repeatable",
+    )
     p.add_argument(
         "--out", type=Path, default=None, help="--terrain-matrix folder (default: eval-<task>-terrain)"
     )
@@ -66,6 +81,16 @@ def run(args: argparse.Namespace) -> None:
             print(f"wrote {path}")
         success = sum(r["success_rate"] for r in rows) / len(rows)
         print(f"terrain matrix {task.name}: mean success {success:.2f} over {len(rows)} cells")
+        return
+    if args.terrain:
+        terrains = {spec: held_out_terrain(task.terrain, spec) for spec in args.terrain}
+        out = args.json or Path(f"eval-{task.name}-held-out.json")
+        check_output_file(out, ".json")
+        rows = held_out(task, checkpoint, terrains, args.num_envs, device, graph=not args.eager)
+        print(format_held_out(task, checkpoint, rows))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json_text(rows))
+        print(f"wrote {out}")
         return
     out = args.json or Path(f"eval-{task.name}.json")
     check_output_file(out, ".json")
