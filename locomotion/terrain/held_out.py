@@ -10,9 +10,8 @@ from __future__ import annotations
 import dataclasses
 
 from locomotion.config import TerrainConfig
-from locomotion.errors import UserInputError, unknown_name
+from locomotion.errors import UserInputError
 from locomotion.terrain.grid import generate
-from locomotion.terrain.tiles import TILE_TYPES
 
 
 def held_out_terrain(cfg: TerrainConfig, spec: str) -> TerrainConfig:
@@ -20,8 +19,6 @@ def held_out_terrain(cfg: TerrainConfig, spec: str) -> TerrainConfig:
     (unknown type or parameter, a value that is no number, out of range or beyond what the
     heightfield can make) is a `UserInputError` naming the bad part."""
     name, _, settings = spec.partition(":")
-    if name not in TILE_TYPES:
-        raise unknown_name("terrain type", name, TILE_TYPES)
     params: dict[str, float] = {}
     for item in filter(None, settings.split(",")):
         key, equals, text = (part.strip() for part in item.partition("="))
@@ -40,5 +37,5 @@ def held_out_terrain(cfg: TerrainConfig, spec: str) -> TerrainConfig:
         proportions={name: 1.0},
         level_ranges=cfg.level_ranges | {name: ranges},
     )
-    generate(terrain)  # checks the parameters, and what the heightfield cannot make (a gap under 2 samples)
+    generate(terrain)  # checks the type, the parameters and what the heightfield can make
     return terrain
