@@ -20,11 +20,11 @@ from typing import Any
 from locomotion.config import TaskConfig
 from locomotion.env.managers import check_terms
 from locomotion.env.observations import OBSERVATIONS
-from locomotion.env.registry import Registry, keyword_parameters, resolve_annotation
+from locomotion.env.registry import Registry
 from locomotion.env.rewards import REWARDS
 from locomotion.env.terminations import TERMINATIONS
 from locomotion.ranges import range_of
-from locomotion.typed import LOADED, REST
+from locomotion.typed import LOADED, REST, keyword_parameters, resolve_annotation
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
