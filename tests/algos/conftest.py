@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from torch import nn
 
 from locomotion.algos.replay_buffer import Batch
 
@@ -32,3 +33,14 @@ def make_batch(size: int = 16, seed: int = 0) -> Batch:
 @pytest.fixture
 def batch() -> Batch:
     return make_batch()
+
+
+class FixedCritics(nn.Module):
+    """Critics whose Q_1 .. Q_J [J, B] are given, whatever the input."""
+
+    def __init__(self, q: torch.Tensor):
+        super().__init__()
+        self.q = q
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self.q

@@ -19,7 +19,7 @@ from locomotion.algos.sac import (
     temperature_loss,
 )
 from locomotion.config import SACConfig
-from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
+from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY, FixedCritics
 
 
 def _sac(**overrides) -> SAC:
@@ -146,17 +146,6 @@ def test_the_actor_step_minimizes_alpha_log_pi_minus_the_smaller_q_and_tunes_alp
     torch.testing.assert_close(losses["Policy/entropy"], -log_prob.mean().detach(), rtol=1e-4, atol=1e-4)
 
 
-class _FixedCritic(nn.Module):
-    """Q_1, Q_2 [2, B] given, whatever the input."""
-
-    def __init__(self, q: torch.Tensor):
-        super().__init__()
-        self.q = q
-
-    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return self.q
-
-
 def test_the_critic_loss_regresses_both_critics_on_the_soft_target():
     g = torch.Generator().manual_seed(0)
     groups = lambda: {k: torch.randn(2, d, generator=g) for k, d in OBS_DIMS.items()}  # noqa: E731
@@ -170,7 +159,7 @@ def test_the_critic_loss_regresses_both_critics_on_the_soft_target():
     )
     algo = _sac(init_temperature=0.2)
     algo.critic_target = _RecordingCritic()
-    algo.critic = _FixedCritic(torch.tensor([[1.0, 1.0], [2.0, 0.0]]))
+    algo.critic = FixedCritics(torch.tensor([[1.0, 1.0], [2.0, 0.0]]))
     loss = algo.compute_critic_loss(batch)
     (next_actions,) = algo.critic_target.seen
     log_prob = _log_prob_of(algo, algo.distribution(batch.next_obs["policy"]), next_actions)

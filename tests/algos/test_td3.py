@@ -13,7 +13,7 @@ from locomotion.algos import ALGORITHMS
 from locomotion.algos.replay_buffer import Batch
 from locomotion.algos.td3 import TD3, actor_loss, smoothed_target_action, td_target
 from locomotion.config import TD3Config, load_task
-from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
+from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY, FixedCritics
 
 
 def _td3(**overrides) -> TD3:
@@ -225,20 +225,11 @@ def test_the_critic_loss_regresses_both_critics_on_the_clipped_double_q_target()
     algo = _td3(smoothing_std=0.0)  # no smoothing noise: ã' = π'(s')
     _constant_actor(algo, algo.actor_target, [math.atanh(0.5), math.atanh(-0.2)])  # π'(s') = (0.5, −0.2)
     algo.critic_target = _LinearCritic()  # Q'_1 = 0.5 − 0.4 = 0.1, Q'_2 = 1.1
-    algo.critic = _FixedQ(torch.tensor([[1.0, 1.0], [2.0, 0.0]]))
+    algo.critic = FixedCritics(torch.tensor([[1.0, 1.0], [2.0, 0.0]]))
     # y = r + γ(1 − d) min_j Q'_j = (1 + 0.9 · 0.1, 0.5) = (1.09, 0.5)
     # L = mean((1 − 1.09)², (1 − 0.5)²) + mean((2 − 1.09)², (0 − 0.5)²)
     #   = (0.0081 + 0.25) / 2 + (0.8281 + 0.25) / 2 = 0.12905 + 0.53905 = 0.6681
     assert algo.compute_critic_loss(_random_batch()).item() == pytest.approx(0.6681, rel=1e-5)
-
-
-class _FixedQ(nn.Module):
-    def __init__(self, q: torch.Tensor):
-        super().__init__()
-        self.q = q
-
-    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return self.q
 
 
 def test_target_smoothing_noise_is_scaled_and_clipped_in_units_of_the_action_bound():
