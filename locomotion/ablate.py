@@ -5,7 +5,8 @@
       report.md, learning_curves.png, terrain_level.png, terrain_matrix.png
 
 Runs go one after another in this process. A run without done.json (one a kill interrupted) is
-started again from scratch; finished ones are skipped, so re-running the same command resumes.
+started again from scratch; finished ones are skipped, so re-running the same command resumes. A
+finished run trained with other settings (algorithm, `--set`, budget, envs) is refused, not reused.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +54,16 @@ class Ablation:
     def run_dir(self, value: str, seed: int) -> Path:
         return self.out / "runs" / self.label(value).replace("/", "_") / f"seed_{seed}"
 
+    def settings(self) -> dict[str, Any]:
+        """What every run shares besides the varied key and the seed (kept in done.json)."""
+        return {
+            "algo": self.algo,
+            "overrides": list(self.overrides),
+            "iterations": self.iterations,
+            "minutes": self.minutes,
+            "num_envs": self.num_envs,
+        }
+
 
 def parse_vary(text: str) -> tuple[str, tuple[str, ...]]:
     """`KEY=V1,V2,...` -> (KEY, values); commas inside [...] belong to a value (`k=[0,1],[1,2]`)."""
@@ -75,6 +87,9 @@ def run_ablation(ablation: Ablation) -> Path:
     """Train and evaluate what is not done yet, then write the report; returns report.md."""
     for value in ablation.values:  # a bad key or value fails before any training
         check_terms(ablation.task(value))
+    for value in ablation.values:  # and so does a finished run that these settings did not train
+        for seed in range(ablation.seeds):
+            _check_finished_run(ablation, ablation.run_dir(value, seed))
     for value in ablation.values:
         for seed in range(ablation.seeds):
             run_dir = ablation.run_dir(value, seed)
@@ -84,6 +99,21 @@ def run_ablation(ablation: Ablation) -> Path:
             shutil.rmtree(run_dir, ignore_errors=True)  # `train` makes it afresh
             _train_and_evaluate(ablation, value, seed, run_dir)
     return write_report(ablation)
+
+
+def _check_finished_run(ablation: Ablation, run_dir: Path) -> None:
+    if not (run_dir / DONE).exists():
+        return
+    # done.json files from before --algo and --set existed hold no settings: PPO, no overrides
+    recorded = json.loads((run_dir / DONE).read_text()).get("settings", {"algo": "ppo", "overrides": []})
+    wanted = ablation.settings()
+    differ = [key for key in recorded if recorded[key] != wanted.get(key)]
+    if differ:
+        was = ", ".join(f"{key} {recorded[key]!r}" for key in differ)
+        now = ", ".join(f"{key} {wanted.get(key)!r}" for key in differ)
+        raise UserInputError(
+            f"{run_dir} was trained with {was}, not {now}: give another --out, or remove the folder"
+        )
 
 
 def _train_and_evaluate(ablation: Ablation, value: str, seed: int, run_dir: Path) -> None:
@@ -112,7 +142,12 @@ def _train_and_evaluate(ablation: Ablation, value: str, seed: int, run_dir: Path
     else:
         rows = []
         summary = evaluate(eval_env(task, None, ablation.device), checkpoint).overall
-    done = {"checkpoint": str(checkpoint), "summary": summary, "matrix": rows}
+    done = {
+        "checkpoint": str(checkpoint),
+        "settings": ablation.settings(),
+        "summary": summary,
+        "matrix": rows,
+    }
     (run_dir / DONE).write_text(json.dumps(done, indent=2) + "\n")
 
 

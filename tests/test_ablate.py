@@ -1,12 +1,17 @@
 """The ablation report's table: learning speed (the mean return over training) and the safety
-filter's intervention rate beside the final return and eval's tracking, from hand-made runs."""
+filter's intervention rate beside the final return and eval's tracking, from hand-made runs; a
+finished run of other settings is refused, not reused."""
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
-from locomotion.ablate import DONE, Ablation, write_report
+import pytest
+
+from locomotion.ablate import DONE, Ablation, run_ablation, write_report
+from locomotion.errors import UserInputError
 
 # per variant and seed: Train/mean_reward at iterations 0..2, Safety/intervention_rate (or none)
 RUNS = {
@@ -41,3 +46,25 @@ def test_the_table_shows_learning_speed_and_intervention_rate(tmp_path):
     # on: final returns 3, 5; speeds mean(1, 2, 3) = 2 and 4; rates mean(.2, .4, .6) = .4 and .1
     assert on.split(" | ")[1:6] == ["4.000 ± 1.000", "3.000 ± 1.000", "-", "0.250 ± 0.150", "0.150 ± 0.050"]
     assert off.split(" | ")[1:6] == ["3.000 ± 1.000", "3.000 ± 1.000", "-", "-", "0.150 ± 0.050"]
+
+
+@pytest.mark.parametrize(
+    ("settings", "named"),
+    [
+        ({"algo": "td3", "overrides": [], "iterations": 3, "minutes": None, "num_envs": 8}, "algo 'td3'"),
+        (None, "overrides []"),  # a done.json from before --set: PPO without overrides
+    ],
+)
+def test_a_finished_run_of_other_settings_is_refused_before_any_training(tmp_path, settings, named):
+    ablation = Ablation(
+        "go1-flat", "safety.enabled", ("true", "false"), 1, 3, None, tmp_path, "cpu", 8,
+        overrides=("algo.ppo.gamma=0.9",),
+    )  # fmt: skip
+    run_dir = ablation.run_dir("false", 0)
+    run_dir.mkdir(parents=True)
+    (run_dir / DONE).write_text(
+        json.dumps({"checkpoint": "model_2.pt"} | ({"settings": settings} if settings else {}))
+    )
+    with pytest.raises(UserInputError, match=re.escape(f"was trained with {named}")):
+        run_ablation(ablation)
+    assert not ablation.run_dir("true", 0).exists()  # nothing trained
