@@ -42,11 +42,13 @@ def annotated_toml(task: TaskConfig) -> str:
 Term = tuple[Registry, str]  # a term table's registry and term name
 
 
-def _table(config: Any, path: str, term: Term | None, lines: list[str]) -> None:
-    """The keys of the dataclass `config` at `path`, then its sub-tables."""
+def _table(config: Any, path: str, term: Term | None, lines: list[str], preset: Any = None) -> None:
+    """The keys of the dataclass `config` at `path`, then its sub-tables. Keys a file leaves out take
+    `preset`'s values where the table's field has a default instance (as `[algo.ddpg]` does), else
+    the class's defaults."""
     hints = typing.get_type_hints(type(config), include_extras=True)
     values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
-    tables: list[tuple[str, Any, Term | None]] = []
+    tables: list[tuple[str, Any, Term | None, Any]] = []
     for f in dataclasses.fields(config):
         value, hint = values[f.name], hints[f.name]
         if f.metadata.get(LOADED):
@@ -55,16 +57,20 @@ def _table(config: Any, path: str, term: Term | None, lines: list[str]) -> None:
             assert term is not None, f"{path}: term parameters outside a term table"
             _term_parameters(*term, value, lines)
         elif dataclasses.is_dataclass(value):
-            tables.append((_join(path, f.name), value, None))
+            sub_preset = f.default if dataclasses.is_dataclass(f.default) else None
+            tables.append((_join(path, f.name), value, None, sub_preset))
         elif isinstance(value, dict) and value and all(dataclasses.is_dataclass(v) for v in value.values()):
             registry = _REGISTRIES.get(f.name)
             for name, entry in value.items():
-                tables.append((_join(path, f.name, name), entry, (registry, name) if registry else None))
+                tables.append(
+                    (_join(path, f.name, name), entry, (registry, name) if registry else None, None)
+                )
         else:
-            lines.append(_line(f.name, value, hint, _default(f), values))
-    for sub_path, sub, sub_term in tables:
+            default = getattr(preset, f.name) if preset is not None else _default(f)
+            lines.append(_line(f.name, value, hint, default, values))
+    for sub_path, sub, sub_term, sub_preset in tables:
         lines += ["", f"[{sub_path}]"]
-        _table(sub, sub_path, sub_term, lines)
+        _table(sub, sub_path, sub_term, lines, sub_preset)
 
 
 def _term_parameters(registry: Registry, term_name: str, params: dict[str, Any], lines: list[str]) -> None:

@@ -33,6 +33,16 @@ def test_config_prints_overrides_types_ranges_and_defaults():
     assert config_from_dict(tomllib.loads(result.stdout)) == load_task("go1-flat", ("sim.dt=0.004",))
 
 
+def test_a_preset_tables_defaults_are_the_presets():
+    """[algo.ddpg] is TD3's table with its three changes off: a key left out keeps the preset's value."""
+    text = annotated_toml(load_task("go1-flat"))
+    ddpg = text.split("[algo.ddpg]")[1].split("\n[")[0].splitlines()
+    assert "twin_critics = false  # bool; default false" in ddpg
+    assert "policy_delay = 1  # int, >= 1; default 1" in ddpg
+    td3 = text.split("[algo.td3]")[1].split("\n[")[0].splitlines()
+    assert "policy_delay = 2  # int, >= 1; default 2" in td3
+
+
 @pytest.mark.parametrize(
     ("words", "message"),
     [
