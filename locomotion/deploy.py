@@ -415,6 +415,10 @@ class Scene:
             if not 0 < alpha <= 1:
                 raise DeployError(f"{where}: safety.{name} must be in (0, 1], got {alpha}")
         joints = spec.joints
+        if spec.safety.enabled:  # the effort limit's interval divides by kp
+            for i, joint in enumerate(joints):
+                if not joint.kp > 0:
+                    raise DeployError(f"{where}: safety.enabled needs kp > 0; joints[{i}].kp is {joint.kp}")
         self.kp, self.kd = np.array([j.kp for j in joints]), np.array([j.kd for j in joints])
         self.limits = (  # (q_lo, q_hi, v_max, τ_max) of `safe_target`
             np.array([-math.inf if j.position_range is None else j.position_range[0] for j in joints]),

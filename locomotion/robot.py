@@ -36,8 +36,8 @@ class ActuatorGroup:
     kp: Annotated[float, NON_NEGATIVE]  # N·m/rad
     kd: Annotated[float, NON_NEGATIVE]  # N·m·s/rad
     effort_limit: Annotated[float, POSITIVE]  # N·m: |τ| is clipped here
-    # rad/s, optional: the motor's, for the record. Not simulated: MuJoCo's position actuators
-    # clip the torque only, and sim-to-sim (deploy.py) runs the same actuators.
+    # rad/s, optional: the motor's. Not simulated: MuJoCo's position actuators clip the torque
+    # only, and sim-to-sim (deploy.py) runs the same actuators; the safety filter keeps to it.
     velocity_limit: Annotated[float | None, POSITIVE] = None
 
 

@@ -167,6 +167,11 @@ MORE_BAD_SPECS = [
     ),
     ("wrong size", _set("observations.size", 47), "observations.size is 47, but the terms make 48 values"),
     ("unknown base", _set("robot.base_body", "torso"), "robot.base_body 'torso' is not a body of robot.mjcf"),
+    (
+        "safety without a gain",
+        lambda raw: (_set("safety.enabled", True)(raw), _set("joints.3.kp", 0.0)(raw)),
+        "safety.enabled needs kp > 0; joints[3].kp is 0.0",
+    ),
 ]
 
 

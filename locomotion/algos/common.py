@@ -148,7 +148,7 @@ class Critics(nn.Module):
 
 
 class OffPolicyAlgorithm:
-    """The skeleton SAC and TD3 fill in.
+    """The skeleton SAC and TD3 (and so DDPG) fill in.
 
     One `update` is a critic step toward y = `compute_target(batch)`; every `policy_delay`-th one is
     followed by `actor_step` and the Polyak update of the targets. The actor reads the `policy`

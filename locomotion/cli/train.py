@@ -1,4 +1,4 @@
-"""`locomotion train`: PPO, SAC or TD3 on a task, or the continuation of a killed run with --resume.
+"""`locomotion train`: PPO, SAC, TD3 or DDPG on a task, or the continuation of a killed run with --resume.
 
 Ctrl-C or SIGTERM stops after the current iteration with a checkpoint and prints the command that
 continues the run (a second Ctrl-C stops at once); the exit code is 128 + the signal's number."""
