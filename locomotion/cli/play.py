@@ -59,6 +59,10 @@ def run(args: argparse.Namespace) -> None:
         raise UserInputError(
             f"--policy {args.policy} runs no checkpoint; drop --checkpoint {args.checkpoint}"
         )
+    if args.policy and args.task.endswith(".pt"):
+        raise UserInputError(
+            f"--policy {args.policy} runs no checkpoint; give the task or the run directory of {args.task}"
+        )
     from locomotion.cli.runs import task_and_checkpoint, task_of
     from locomotion.evaluate import play
 

@@ -158,3 +158,5 @@ def test_play_zero_holds_the_default_pose_and_random_does_not(tmp_path):
 def test_play_policy_refuses_a_checkpoint(trained_run):
     result = run_cli("play", "go1-flat", "--policy", "zero", "--checkpoint", trained_run / "model_1.pt")
     assert result.returncode == 2 and "--policy zero runs no checkpoint" in result.stderr
+    result = run_cli("play", trained_run / "model_1.pt", "--policy", "random")
+    assert result.returncode == 2 and "give the task or the run directory of" in result.stderr
