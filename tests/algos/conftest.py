@@ -30,6 +30,24 @@ def make_batch(size: int = 16, seed: int = 0) -> Batch:
     )
 
 
+def two_transitions() -> Batch:
+    """Two transitions with rewards (1, 0.5), γ 0.9, the second ending in a fall (1 − d = 0), and
+    zero actions, for losses worked out by hand; observations random."""
+    g = torch.Generator().manual_seed(0)
+
+    def groups() -> dict[str, torch.Tensor]:
+        return {name: torch.randn(2, d, generator=g) for name, d in OBS_DIMS.items()}
+
+    return Batch(
+        obs=groups(),
+        actions=torch.zeros(2, NUM_ACTIONS),
+        rewards=torch.tensor([1.0, 0.5]),
+        bootstrap=torch.tensor([1.0, 0.0]),
+        discount=torch.tensor([0.9, 0.9]),
+        next_obs=groups(),
+    )
+
+
 @pytest.fixture
 def batch() -> Batch:
     return make_batch()

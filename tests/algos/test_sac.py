@@ -9,7 +9,6 @@ import pytest
 import torch
 from torch import nn
 
-from locomotion.algos.replay_buffer import Batch
 from locomotion.algos.sac import (
     SAC,
     Temperature,
@@ -19,7 +18,7 @@ from locomotion.algos.sac import (
     temperature_loss,
 )
 from locomotion.config import SACConfig
-from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY, FixedCritics
+from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY, FixedCritics, two_transitions
 
 
 def _sac(**overrides) -> SAC:
@@ -147,16 +146,7 @@ def test_the_actor_step_minimizes_alpha_log_pi_minus_the_smaller_q_and_tunes_alp
 
 
 def test_the_critic_loss_regresses_both_critics_on_the_soft_target():
-    g = torch.Generator().manual_seed(0)
-    groups = lambda: {k: torch.randn(2, d, generator=g) for k, d in OBS_DIMS.items()}  # noqa: E731
-    batch = Batch(
-        obs=groups(),
-        actions=torch.zeros(2, NUM_ACTIONS),
-        rewards=torch.tensor([1.0, 0.5]),
-        bootstrap=torch.tensor([1.0, 0.0]),
-        discount=torch.tensor([0.9, 0.9]),
-        next_obs=groups(),
-    )
+    batch = two_transitions()
     algo = _sac(init_temperature=0.2)
     algo.critic_target = _RecordingCritic()
     algo.critic = FixedCritics(torch.tensor([[1.0, 1.0], [2.0, 0.0]]))

@@ -13,7 +13,7 @@ from locomotion.algos import ALGORITHMS
 from locomotion.algos.replay_buffer import Batch
 from locomotion.algos.td3 import TD3, actor_loss, smoothed_target_action, td_target
 from locomotion.config import TD3Config, load_task
-from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY, FixedCritics
+from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY, FixedCritics, two_transitions
 
 
 def _td3(**overrides) -> TD3:
@@ -194,31 +194,18 @@ def _constant_actor(algo: TD3, actor: nn.Module, pre_tanh: list[float]) -> None:
         actor.net[-1].bias.copy_(torch.tensor(pre_tanh))
 
 
-def _random_batch() -> Batch:
-    g = torch.Generator().manual_seed(0)
-    groups = lambda: {k: torch.randn(2, d, generator=g) for k, d in OBS_DIMS.items()}  # noqa: E731
-    return Batch(
-        obs=groups(),
-        actions=torch.zeros(2, NUM_ACTIONS),
-        rewards=torch.tensor([1.0, 0.5]),
-        bootstrap=torch.tensor([1.0, 0.0]),
-        discount=torch.tensor([0.9, 0.9]),
-        next_obs=groups(),
-    )
-
-
 def test_the_actor_loss_is_minus_the_mean_q1():
     assert actor_loss(torch.tensor([1.0, 2.0, 6.0])).item() == -3.0
     algo = _td3()
     _constant_actor(algo, algo.actor, [0.5, -1.0])
     algo.critic = _LinearCritic()
     # π(s) = (tanh 0.5, −tanh 1) for both samples; L = −Q_1 = −(tanh 0.5 − 2 tanh 1) = 1.06107
-    loss = algo.compute_actor_loss(_random_batch())
+    loss = algo.compute_actor_loss(two_transitions())
     assert loss.item() == pytest.approx(2 * math.tanh(1.0) - math.tanh(0.5), rel=1e-5)
     # and the actor step moves π(s) up Q_1's gradient (1, 2): both actions grow
-    before = algo.actor(_random_batch().obs["policy"])
-    algo.actor_step(_random_batch())
-    assert (algo.actor(_random_batch().obs["policy"]) > before).all()
+    before = algo.actor(two_transitions().obs["policy"])
+    algo.actor_step(two_transitions())
+    assert (algo.actor(two_transitions().obs["policy"]) > before).all()
 
 
 def test_the_critic_loss_regresses_both_critics_on_the_clipped_double_q_target():
@@ -229,7 +216,7 @@ def test_the_critic_loss_regresses_both_critics_on_the_clipped_double_q_target()
     # y = r + γ(1 − d) min_j Q'_j = (1 + 0.9 · 0.1, 0.5) = (1.09, 0.5)
     # L = mean((1 − 1.09)², (1 − 0.5)²) + mean((2 − 1.09)², (0 − 0.5)²)
     #   = (0.0081 + 0.25) / 2 + (0.8281 + 0.25) / 2 = 0.12905 + 0.53905 = 0.6681
-    assert algo.compute_critic_loss(_random_batch()).item() == pytest.approx(0.6681, rel=1e-5)
+    assert algo.compute_critic_loss(two_transitions()).item() == pytest.approx(0.6681, rel=1e-5)
 
 
 def test_target_smoothing_noise_is_scaled_and_clipped_in_units_of_the_action_bound():
