@@ -24,6 +24,7 @@ from locomotion.env.registry import Registry
 from locomotion.env.rewards import REWARDS
 from locomotion.env.terminations import TERMINATIONS
 from locomotion.ranges import range_of
+from locomotion.terrain.grid import level_params
 from locomotion.typed import LOADED, REST, keyword_parameters, resolve_annotation
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
@@ -31,6 +32,8 @@ _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 def annotated_toml(task: TaskConfig) -> str:
     check_terms(task)  # an unknown term or a bad parameter is an error here too
+    for name in task.terrain.level_ranges:  # and so is a tile type's
+        level_params(task.terrain, name, 0.0)
     lines = [
         f"# {task.name}: {task.description}".rstrip(": "),
         "# key = value  # type, range; default (`--set key=value` overrides any key)",

@@ -50,6 +50,10 @@ def test_a_preset_tables_defaults_are_the_presets():
         (["config", "go1-flat", "--set", "sim.dtt=1"], "Unknown key 'sim.dtt'"),
         (["config", "go1-flatt"], "Unknown task 'go1-flatt'"),
         (["config", "go1-flat", "--set", "rewards.feet_air_time.thresh=1"], "feet_air_time.thresh"),
+        (
+            ["config", "go1-rough", "--set", "terrain.level_ranges={stairs_up={step_hight=[0, 0.1]}}"],
+            "Unknown parameter 'terrain.stairs_up.step_hight'",
+        ),
     ],
 )
 def test_bad_config_input_is_one_line(words, message):
