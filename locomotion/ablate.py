@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from locomotion.algos import DEFAULT_ALGORITHM
 from locomotion.config import TaskConfig, load_task
 from locomotion.env.managers import check_terms
 from locomotion.errors import UserInputError
@@ -42,7 +43,7 @@ class Ablation:
     device: str
     num_envs: int
     overrides: tuple[str, ...] = ()  # `--set key=value` for every variant
-    algo: str = "ppo"  # ppo, sac, td3 or ddpg
+    algo: str = DEFAULT_ALGORITHM  # a name in locomotion.algos.ALGORITHMS
 
     def label(self, value: str) -> str:
         return f"{self.key}={value}"

@@ -6,26 +6,25 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Union, cast
 
 import torch
-from rsl_rl.models import MLPModel
 from tensordict import TensorDict
-from torch import nn
 
-from locomotion.algos import ALGORITHMS
-from locomotion.algos.common import PlayPolicy, TanhPolicy
+from locomotion.algos import algorithm
 from locomotion.config import config_from_dict
 from locomotion.errors import UserInputError
 from locomotion.policy_spec import check_fits, checkpoint_spec, env_spec
 from locomotion.train.checkpoint import load_checkpoint
-from locomotion.train.ppo import actor_cfg, obs_groups
 
 if TYPE_CHECKING:
+    from rsl_rl.models import MLPModel
+
+    from locomotion.algos.common import PlayPolicy
     from locomotion.env.env import LocomotionEnv
 
 Policy = Callable[[TensorDict], torch.Tensor]
-Module = TypeVar("Module", bound=nn.Module)
+PlayActor = Union["MLPModel", "PlayPolicy"]  # what the algorithms' `play_actor` make (PPO's, the others')
 _BUNDLED = Path(__file__).resolve().parent / "policies"
 # zero: every action 0, so PD holds the default pose; random: uniform in ±1 (× action_scale) each step
 NO_NETWORK = ("zero", "random")
@@ -39,16 +38,11 @@ def bundled_policy(task_name: str) -> Path:
     return path
 
 
-def build_actor(checkpoint: dict[str, Any], obs: TensorDict, num_actions: int) -> MLPModel | PlayPolicy:
+def build_actor(checkpoint: dict[str, Any], obs: TensorDict, num_actions: int) -> PlayActor:
     """The checkpoint's actor network, with its weights and observation normalizer loaded: obs groups
-    -> deterministic actions, with `as_onnx` and `as_jit` for export. PPO's is rsl_rl's MLPModel,
-    SAC's and TD3's a `PlayPolicy` (tanh-bounded)."""
+    -> deterministic actions, with `as_onnx` and `as_jit` for export (its algorithm's `play_actor`)."""
     meta = checkpoint["meta"]
-    algo = meta["algo"]
-    if algo != "ppo" and algo not in ALGORITHMS:
-        raise UserInputError(
-            f"Unknown policy type {algo!r} in checkpoint. Valid types are: {['ppo', *ALGORITHMS]}"
-        )
+    entry = algorithm(meta["algo"], kind="policy type")
     task = config_from_dict(json.loads(meta["config"]))
     expected = sum(entry["size"] for entry in json.loads(meta["obs_layout"])["policy"])
     expected *= json.loads(meta["obs_history"])["policy"]
@@ -56,20 +50,13 @@ def build_actor(checkpoint: dict[str, Any], obs: TensorDict, num_actions: int) -
         raise UserInputError(
             f"The checkpoint's policy reads {expected} observations, this task gives {obs['policy'].shape[1]}"
         )
-    if algo == "ppo":
-        cfg = actor_cfg(task.algo.ppo)
-        cfg.pop("class_name")
-        return _load(MLPModel(obs, obs_groups(task), "actor", num_actions, **cfg), checkpoint).eval()
-    policy = TanhPolicy(getattr(task.algo, algo), expected, num_actions, ALGORITHMS[algo].actor_heads)
-    return PlayPolicy(_load(policy, checkpoint)).eval()
-
-
-def _load(actor: Module, checkpoint: dict[str, Any]) -> Module:
     try:
-        actor.load_state_dict(checkpoint["actor_state_dict"])
-    except RuntimeError as e:
+        actor = entry.load().play_actor(
+            task, entry.settings(task), obs, num_actions, checkpoint["actor_state_dict"]
+        )
+    except RuntimeError as e:  # load_state_dict's: missing, unexpected or misshapen weights
         raise UserInputError(f"The checkpoint's actor does not fit: {str(e).splitlines()[0]}") from None
-    return actor
+    return cast("PlayActor", actor.eval())
 
 
 def policy_for(source: Path | str, env: LocomotionEnv) -> Policy:

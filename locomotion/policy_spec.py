@@ -3,7 +3,6 @@ writes as policy.json, and what play and eval check a checkpoint against."""
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import inspect
 import json
@@ -13,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
+from locomotion.algos import algorithm
 from locomotion.config import TaskConfig, config_from_dict
 from locomotion.deploy import (
     COMMAND_FRAME,
@@ -56,10 +56,8 @@ def policy_spec(task: TaskConfig, scene: Scene, sizes: Sequence[tuple[str, int]]
         term, params = OBSERVATIONS.check(name, cfg.params, f"observations.policy.terms.{name}")
         definition = TERMS[name][0] if name in TERMS else _first_line(term)
         terms.append(ObsTerm(name, size, definition, cfg.scale, cfg.clip, _with_defaults(term, params)))
-    algos = [f.name for f in dataclasses.fields(task.algo)]
-    if algo not in algos:
-        raise UserInputError(f"Unknown policy type {algo!r} in checkpoint. Valid types are: {algos}")
-    algo_cfg = getattr(task.algo, algo)
+    entry = algorithm(algo, kind="policy type")
+    algo_cfg = entry.settings(task)
     table, model = scene.joints, scene.model
     low, high, velocity, _ = joint_limits(scene)
     return PolicySpec(
@@ -90,7 +88,7 @@ def policy_spec(task: TaskConfig, scene: Scene, sizes: Sequence[tuple[str, int]]
         actions=Actions(
             scale=float(scene.robot.action_scale),
             clip=None,
-            bound=None if algo == "ppo" else float(algo_cfg.action_bound),
+            bound=float(algo_cfg.action_bound) if entry.bounded_actions else None,
         ),
         control=Control(
             pd_law=PD_LAW,

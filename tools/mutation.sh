@@ -31,7 +31,8 @@ if [[ -z "${TESTS:-}" ]]; then
   case "$module" in
     locomotion/sim/pd.py) TESTS="tests/sim/test_pd.py tests/env/test_observations.py" ;;
     locomotion/env/*) TESTS="tests/env" ;;
-    locomotion/algos/offpolicy.py) TESTS="tests/algos/test_offpolicy.py tests/train/test_graph_safety.py" ;;
+    locomotion/train/off_policy.py) TESTS="tests/train/test_off_policy.py tests/train/test_graph_safety.py" ;;
+    locomotion/algos/ppo.py) TESTS="tests/train" ;;
     locomotion/algos/*) TESTS="tests/algos/test_common.py tests/algos/test_sac.py tests/algos/test_td3.py
       tests/algos/test_replay_buffer.py" ;;
     locomotion/terrain/*) TESTS="tests/terrain tests/env/test_env.py tests/env/test_observations.py" ;;

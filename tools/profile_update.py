@@ -22,9 +22,9 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from torch.profiler import ProfilerActivity, profile
 
+from locomotion.algos.ppo import rsl_rl_cfg
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
-from locomotion.train.ppo import rsl_rl_cfg
 from locomotion.train.vecenv import RslRlVecEnv
 
 

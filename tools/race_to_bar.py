@@ -28,8 +28,8 @@ from typing import Any
 
 from eval_curve import add_bar_options, bar_from, eval_curve, first_met, holds_after_first
 
+from locomotion.algos import ALGORITHMS
 from locomotion.cli.common import check_output_dir, positive
-from locomotion.cli.train import ALGORITHMS
 from locomotion.config import load_task
 from locomotion.errors import UserInputError
 from locomotion.train.logger import read_metrics

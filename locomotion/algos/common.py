@@ -13,8 +13,8 @@ from tensordict import TensorDict
 from torch import nn
 
 from locomotion.algos.replay_buffer import Batch
-from locomotion.config import OffPolicyConfig
-from locomotion.train.distributed import average_gradients, global_moments
+from locomotion.config import OffPolicyConfig, TaskConfig
+from locomotion.distributed import average_gradients, global_moments
 
 ACTIVATIONS = {"relu": nn.ReLU, "elu": nn.ELU, "silu": nn.SiLU, "tanh": nn.Tanh}
 
@@ -160,6 +160,24 @@ class OffPolicyAlgorithm:
 
     actor_heads = 1  # actor outputs per action dimension
     policy_delay = 1
+
+    @staticmethod
+    def check(settings: OffPolicyConfig, num_envs: int) -> None:
+        """Nothing here depends on the number of envs: the config's own checks cover the settings."""
+
+    @classmethod
+    def play_actor(
+        cls,
+        task: TaskConfig,
+        settings: OffPolicyConfig,
+        obs: TensorDict,
+        num_actions: int,
+        weights: dict[str, Any],
+    ) -> PlayPolicy:
+        """The tanh-bounded actor on the flat `policy` group."""
+        policy = TanhPolicy(settings, obs["policy"].shape[1], num_actions, cls.actor_heads)
+        policy.load_state_dict(weights)
+        return PlayPolicy(policy)
 
     def __init__(
         self,

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from locomotion.algos import ALGORITHMS, DEFAULT_ALGORITHM
 from locomotion.cli.common import (
     add_env_options,
     add_overrides,
@@ -15,7 +16,6 @@ from locomotion.cli.common import (
     positive,
     positive_float,
 )
-from locomotion.cli.train import ALGORITHMS
 
 DEFAULT_ITERATIONS = 500
 
@@ -32,7 +32,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("task", help="bundled task name or task .toml path")
     p.add_argument("--vary", required=True, metavar="KEY=V1,V2", help="the config key and its values")
     p.add_argument("--seeds", type=positive, default=1, help="seeds per variant")
-    p.add_argument("--algo", choices=ALGORITHMS, default="ppo", help="the algorithm of every run")
+    p.add_argument(
+        "--algo", choices=list(ALGORITHMS), default=DEFAULT_ALGORITHM, help="the algorithm of every run"
+    )
     budget = p.add_mutually_exclusive_group()
     budget.add_argument(
         "--iterations", type=positive, help=f"training iterations per run (default: {DEFAULT_ITERATIONS})"

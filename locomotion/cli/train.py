@@ -6,7 +6,6 @@ continues the run (a second Ctrl-C stops at once); the exit code is 128 + the si
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import json
 import os
@@ -14,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
+from locomotion.algos import ALGORITHMS, DEFAULT_ALGORITHM
 from locomotion.cli.common import (
     add_eager_option,
     add_env_options,
@@ -24,7 +24,6 @@ from locomotion.cli.common import (
     positive,
     positive_float,
 )
-from locomotion.config import AlgoConfig
 from locomotion.errors import UserInputError
 from locomotion.train.wandb_sink import LOGGERS, LoggerSettings, new_wandb_id
 
@@ -32,7 +31,6 @@ if TYPE_CHECKING:
     from locomotion.train.runner import TrainRequest
 
 DEFAULT_ITERATIONS = 1000
-ALGORITHMS = tuple(f.name for f in dataclasses.fields(AlgoConfig))  # ppo, sac, td3, ddpg
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -47,7 +45,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("task", nargs="?", help="bundled task name (see `locomotion list`) or task .toml path")
     add_env_options(p, "parallel envs (default: 4096 on CUDA, 64 on CPU)")
     p.add_argument(
-        "--algo", choices=ALGORITHMS, help="ppo, sac, td3 or ddpg (default: ppo; a resumed run keeps its own)"
+        "--algo",
+        choices=list(ALGORITHMS),
+        help=f"default: {DEFAULT_ALGORITHM}; a resumed run keeps its own",
     )
     budget = p.add_mutually_exclusive_group()
     budget.add_argument(
@@ -96,8 +96,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> None:
     from locomotion.cli.runs import command
     from locomotion.config import load_task
+    from locomotion.distributed import rank_device, ranks
     from locomotion.env.managers import check_terms
-    from locomotion.train.distributed import rank_device, ranks
     from locomotion.train.interrupt import Interrupted
     from locomotion.train.run_dir import has_checkpoint
     from locomotion.train.runner import TrainRequest, train
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> None:
             raise UserInputError(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
         if any(run_dir.glob("model_*.pt")):
             raise UserInputError(f"{run_dir} already holds checkpoints (model_*.pt); give another --run-dir")
-        algo = args.algo or "ppo"
+        algo = args.algo or DEFAULT_ALGORITHM
         request = TrainRequest(
             task,
             run_dir,
@@ -217,7 +217,7 @@ def _logger_settings(args: argparse.Namespace) -> LoggerSettings:
 def _resume_request(args: argparse.Namespace) -> TrainRequest:
     from locomotion.cli.runs import resumed_run
     from locomotion.config import read_config
-    from locomotion.train.distributed import rank_device
+    from locomotion.distributed import rank_device
     from locomotion.train.runner import TrainRequest
 
     run_dir = resumed_run(args.resume)
@@ -233,7 +233,7 @@ def _resume_request(args: argparse.Namespace) -> TrainRequest:
         info = json.loads((run_dir / "run.json").read_text())
     except (OSError, ValueError) as e:
         raise UserInputError(f"--resume {run_dir}: cannot read its run.json ({e})") from None
-    algo = info.get("algo", "ppo")
+    algo = info.get("algo", DEFAULT_ALGORITHM)
     if args.algo is not None and args.algo != algo:
         raise UserInputError(f"--resume {run_dir} is a {algo} run, not {args.algo}")
     if args.logger or args.wandb_project or args.wandb_entity or args.wandb_checkpoints:

@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
+import json
 import re
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
 from locomotion.errors import UserInputError
 from locomotion.files import write_atomic
+from locomotion.typed import to_dict
 
+if TYPE_CHECKING:
+    from locomotion.env.env import LocomotionEnv
+
+CHECKPOINT_FORMAT = 1
 _NAME = re.compile(r"model_(\d+)\.pt")
 
 
@@ -85,3 +91,24 @@ def newest_readable_checkpoint(
         except UserInputError as e:
             skipped.append(f"Skipped {path.name}: {e}")
     raise UserInputError(f"No readable checkpoint in {run_dir}: {'; '.join(skipped)}")
+
+
+def checkpoint_meta(env: LocomotionEnv, algo: str) -> dict[str, Any]:
+    """What play, eval and export need to rebuild and describe the policy, without the training code."""
+    layout = {
+        group: [{"name": s.name, "size": s.size, "scale": s.scale} for s in slices]
+        for group, slices in env.observations.layout.items()
+    }
+    scene = env.sim.scene
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "algo": algo,
+        "task": env.cfg.name,
+        "config": json.dumps(to_dict(env.cfg)),
+        "obs_layout": json.dumps(layout),
+        "obs_history": json.dumps({g: c.history for g, c in env.cfg.observations.items()}),
+        "joint_names": list(scene.joints.names),
+        "default_joint_pos": [float(q) for q in scene.joints.default_pos],
+        "action_scale": float(scene.robot.action_scale),
+        "policy_dt": float(env.step_dt),
+    }

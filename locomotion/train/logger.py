@@ -14,9 +14,9 @@ from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.logger import Logger
 from torch.utils.tensorboard import SummaryWriter
 
+from locomotion.distributed import any_rank
 from locomotion.errors import LearnerDiverged
 from locomotion.files import write_text_atomic
-from locomotion.train.distributed import any_rank
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.wandb_sink import LoggerSettings, WandbSink
 

@@ -65,7 +65,7 @@ def test_updates_under_bf16_autocast_on_the_cpu_match_float32(name, batch):
     for bf16 in (False, True):
         torch.manual_seed(0)  # the same initial networks, then the same sampled noise
         config = CONFIGS[name](**TINY, bf16=bf16, **({"policy_delay": 1} if name == "td3" else {}))
-        algo = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+        algo = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
         before = [p.clone() for p in algo.critic.parameters()]
         losses[bf16] = algo.update(batch)
         assert all(p.dtype == torch.float32 for p in algo.critic.parameters())  # autocast keeps fp32 weights
@@ -78,7 +78,7 @@ def test_updates_under_bf16_autocast_on_the_cpu_match_float32(name, batch):
 
 
 def test_without_normalization_the_networks_read_raw_observations(batch):
-    algo = ALGORITHMS["td3"](
+    algo = ALGORITHMS["td3"].load()(
         TD3Config(**TINY, obs_normalization=False), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu"
     )
     algo.observe({"policy": batch.obs["policy"], "critic": batch.obs["critic"]})
@@ -93,7 +93,7 @@ def test_without_normalization_the_networks_read_raw_observations(batch):
 @pytest.mark.parametrize("name", ["sac", "td3"])
 def test_the_actor_step_computes_the_actor_gradients_and_none_of_the_critic(name, batch):
     config = {"sac": SACConfig, "td3": TD3Config}[name](**TINY, max_grad_norm=0.0)
-    algo = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
     reference = copy.deepcopy(algo)
     torch.manual_seed(0)  # SAC's loss samples actions: the same noise for both
     loss = reference.compute_actor_loss(batch)
@@ -108,7 +108,7 @@ def test_the_actor_step_computes_the_actor_gradients_and_none_of_the_critic(name
 @pytest.mark.parametrize("name", ["sac", "td3"])
 def test_a_state_dict_restores_every_network_optimizer_and_the_update_count(name, batch):
     config = CONFIGS[name](**TINY)
-    algo = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
     algo.observe(batch.obs)
     for _ in range(2):
         algo.update(batch)
@@ -116,7 +116,7 @@ def test_a_state_dict_restores_every_network_optimizer_and_the_update_count(name
     parts |= {"temperature", "temperature_optimizer"} if name == "sac" else {"actor_target"}
     # the checkpoint's keys, which resume and play read
     assert set(algo.state_dict()) == {f"{part}_state_dict" for part in parts} | {"updates"}
-    copy_ = ALGORITHMS[name](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    copy_ = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
     copy_.load_state_dict(algo.state_dict())
     assert copy_.updates == algo.updates == 2
     for part, module in algo.checkpointed().items():
@@ -146,7 +146,7 @@ def test_an_mlp_puts_its_activation_between_layers_only():
 
 def test_the_networks_optimizers_and_normalizers_are_set_up_from_the_config(batch):
     config = TD3Config(**TINY, actor_learning_rate=1e-3, critic_learning_rate=2e-3, weight_decay=0.05)
-    algo = ALGORITHMS["td3"](config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo = ALGORITHMS["td3"].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
     for optimizer, lr in ((algo.actor_optimizer, 1e-3), (algo.critic_optimizer, 2e-3)):
         (group,) = optimizer.param_groups
         assert (
@@ -168,7 +168,9 @@ def test_the_networks_optimizers_and_normalizers_are_set_up_from_the_config(batc
 
 
 def test_the_policy_is_bound_tanh_of_the_first_outputs_and_play_reads_the_policy_group(batch):
-    algo = ALGORITHMS["sac"](SACConfig(**TINY, action_bound=2.0), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo = ALGORITHMS["sac"].load()(
+        SACConfig(**TINY, action_bound=2.0), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu"
+    )
     obs = batch.obs["policy"]
     with torch.no_grad():
         expected = 2.0 * torch.tanh(algo.actor.outputs(obs)[:, :NUM_ACTIONS])
@@ -184,7 +186,9 @@ def test_the_policy_is_bound_tanh_of_the_first_outputs_and_play_reads_the_policy
 
 
 def test_gradients_are_clipped_to_max_grad_norm(batch):
-    algo = ALGORITHMS["td3"](TD3Config(**TINY, max_grad_norm=1e-3), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo = ALGORITHMS["td3"].load()(
+        TD3Config(**TINY, max_grad_norm=1e-3), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu"
+    )
     algo.update(batch)
     norm = torch.cat([p.grad.flatten() for p in algo.critic.parameters()]).norm()
     assert norm.item() == pytest.approx(1e-3, rel=1e-3)  # the unclipped norm is far larger

@@ -119,7 +119,7 @@ def test_the_ddpg_preset_is_td3_without_its_three_changes():
     assert (td3.twin_critics, td3.target_policy_smoothing, td3.policy_delay) == (True, True, 2)
     assert ddpg.gamma == 0.9 and ddpg.action_bound == td3.action_bound == 2.0  # the task's tuning
     assert len(TD3(ddpg, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu").critic.q) == 1
-    assert ALGORITHMS["ddpg"] is TD3
+    assert ALGORITHMS["ddpg"].load() is TD3
 
 
 def test_the_ddpg_target_and_critic_gradient_by_hand():

@@ -12,7 +12,7 @@ import warp as wp
 
 from locomotion.env.env import LocomotionEnv
 from locomotion.sim.capture import CapturedStep
-from locomotion.train.runner import Runner
+from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
 from tests.env.test_graph_safety import busy
 
@@ -103,7 +103,7 @@ def test_captured_env_step_matches_eager_from_the_same_state():
 @pytest.mark.parametrize("graph", [True, False])
 def test_rollouts_and_env_steps_never_sync_the_host(graph, tmp_path):
     env = LocomotionEnv(busy("go1-flat"), NUM_ENVS, device="cuda", seed=0)
-    runner = Runner(RslRlVecEnv(env), tmp_path, "cuda:0", deadline=None, graph=graph)
+    runner = OnPolicyRunner(RslRlVecEnv(env), tmp_path, "cuda:0", deadline=None, graph=graph)
     steps_per_rollout = runner.cfg["num_steps_per_env"]
     actions = torch.zeros(NUM_ENVS, env.num_actions, device="cuda")
     with torch.inference_mode():

@@ -11,7 +11,7 @@ from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
-import locomotion.train.ppo
+import locomotion.algos.ppo
 from locomotion.env.env import StepResult
 from locomotion.train.vecenv import RslRlVecEnv
 
@@ -38,7 +38,7 @@ class ScriptedEnv(SimpleNamespace):
 
 
 # rsl_rl's PPO, and ours, which writes the rollout at a position held on the device
-@pytest.mark.parametrize("PPO", [rsl_rl.algorithms.PPO, locomotion.train.ppo.PPO])
+@pytest.mark.parametrize("PPO", [rsl_rl.algorithms.PPO, locomotion.algos.ppo.PPO])
 def test_gae_bootstraps_timeouts_but_not_terminations(PPO):
     vecenv = RslRlVecEnv(ScriptedEnv())
     obs = vecenv.get_observations()

@@ -6,16 +6,17 @@ from __future__ import annotations
 
 import torch
 
-import locomotion.algos.offpolicy
-import locomotion.train.runner
-from locomotion.algos.offpolicy import OffPolicyRunner
+import locomotion.train.off_policy
+import locomotion.train.on_policy
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
-from locomotion.train.runner import Runner, checkpoint_meta
+from locomotion.train.checkpoint import checkpoint_meta
+from locomotion.train.off_policy import OffPolicyRunner
+from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
-from tests.algos.test_offpolicy import small
 from tests.env.test_graph_safety import busy
 from tests.graph_replay import EmulatedStep
+from tests.train.test_off_policy import small
 
 NUM_ENVS = 6
 ROLLOUTS = 3
@@ -25,7 +26,7 @@ def ppo_rollouts(tmp_path, graph: bool) -> tuple[list[dict[str, torch.Tensor]], 
     """Three rollouts of PPO with an update after each; what the storage held after each."""
     torch.manual_seed(0)  # the networks, and the actions they sample
     env = LocomotionEnv(busy("go1-flat"), NUM_ENVS, device="cpu", seed=3)
-    runner = Runner(RslRlVecEnv(env), tmp_path, "cpu", deadline=None, graph=graph)
+    runner = OnPolicyRunner(RslRlVecEnv(env), tmp_path, "cpu", deadline=None, graph=graph)
     storage = runner.alg.storage
     held = []
     for _ in range(ROLLOUTS):
@@ -45,7 +46,7 @@ def ppo_rollouts(tmp_path, graph: bool) -> tuple[list[dict[str, torch.Tensor]], 
 
 def test_ppo_rollouts_replayed_from_a_graph_equal_eager_ones(tmp_path, monkeypatch):
     eager, eager_log = ppo_rollouts(tmp_path / "eager", graph=False)
-    monkeypatch.setattr(locomotion.train.runner, "CapturedStep", EmulatedStep)
+    monkeypatch.setattr(locomotion.train.on_policy, "CapturedStep", EmulatedStep)
     replayed, replayed_log = ppo_rollouts(tmp_path / "replayed", graph=True)
     for k, (expected, got) in enumerate(zip(eager, replayed, strict=True)):
         for name, value in expected.items():
@@ -68,7 +69,7 @@ def td3_iterations(tmp_path, graph: bool) -> tuple[list[dict[str, float]], torch
 
 def test_td3_collection_replayed_from_a_graph_equals_eager_collection(tmp_path, monkeypatch):
     eager_logs, eager_weights = td3_iterations(tmp_path / "eager", graph=False)
-    monkeypatch.setattr(locomotion.algos.offpolicy, "CapturedStep", EmulatedStep)
+    monkeypatch.setattr(locomotion.train.off_policy, "CapturedStep", EmulatedStep)
     replayed_logs, replayed_weights = td3_iterations(tmp_path / "replayed", graph=True)
     assert replayed_logs == eager_logs
     assert "Loss/critic" in eager_logs[-1]  # the buffer filled and the learner updated from it

@@ -8,11 +8,12 @@ from pathlib import Path
 
 import torch
 
-from locomotion.algos.offpolicy import OffPolicyRunner
 from locomotion.config import load_task
+from locomotion.distributed import ranks
 from locomotion.env.env import LocomotionEnv
-from locomotion.train.distributed import ranks
-from locomotion.train.runner import Runner, checkpoint_meta
+from locomotion.train.checkpoint import checkpoint_meta
+from locomotion.train.off_policy import OffPolicyRunner
+from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
 
 TINY = {
@@ -34,7 +35,7 @@ def main(out: Path, algo: str) -> None:
     env = LocomotionEnv(load_task("go1-flat", TINY[algo]), num_envs=4, device="cpu", seed=rank)
     run_dir = out / "run"
     if algo == "ppo":
-        runner = Runner(RslRlVecEnv(env), run_dir, "cpu", deadline=None)
+        runner = OnPolicyRunner(RslRlVecEnv(env), run_dir, "cpu", deadline=None)
         runner.learn(2)
         state = runner.alg.actor.state_dict()
     else:

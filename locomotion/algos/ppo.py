@@ -10,6 +10,7 @@ import rsl_rl.algorithms
 import torch
 from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
+from tensordict import TensorDict
 from torch import nn
 
 from locomotion.config import PPOConfig, TaskConfig
@@ -41,7 +42,7 @@ def rsl_rl_cfg(task: TaskConfig) -> dict[str, Any]:
         "obs_groups": obs_groups(task),
         "logger": {"class_name": "locomotion.train.logger:RunWriter"},
         "algorithm": {
-            "class_name": "locomotion.train.ppo:PPO",
+            "class_name": "locomotion.algos.ppo:PPO",
             "num_learning_epochs": ppo.num_learning_epochs,
             "num_mini_batches": ppo.num_mini_batches,
             "clip_param": ppo.clip_param,
@@ -119,6 +120,26 @@ class PPO(rsl_rl.algorithms.PPO):
       back into the tensors that a captured rollout step reads;
     - on CUDA, Adam is fused: one kernel per step instead of one per parameter group operation.
     """
+
+    @staticmethod
+    def check(settings: PPOConfig, num_envs: int) -> None:
+        transitions = num_envs * settings.num_steps_per_env
+        if settings.num_mini_batches > transitions:
+            raise UserInputError(
+                f"algo.ppo.num_mini_batches must be <= num_envs × num_steps_per_env = {transitions}, "
+                f"got {settings.num_mini_batches}"
+            )
+
+    @classmethod
+    def play_actor(
+        cls, task: TaskConfig, settings: PPOConfig, obs: TensorDict, num_actions: int, weights: dict[str, Any]
+    ) -> MLPModel:
+        """rsl_rl's actor network, with its observation normalizer."""
+        cfg = actor_cfg(settings)
+        cfg.pop("class_name")
+        actor = MLPModel(obs, obs_groups(task), "actor", num_actions, **cfg)
+        actor.load_state_dict(weights)
+        return actor
 
     def __init__(self, actor: MLPModel, critic: MLPModel, storage: RolloutStorage, **kwargs: Any):
         if actor.is_recurrent or critic.is_recurrent:

@@ -13,7 +13,6 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from locomotion.algos.offpolicy import Means, OffPolicyRunner
 from locomotion.config import load_task
 from locomotion.deploy import read_spec
 from locomotion.env.env import LocomotionEnv
@@ -21,6 +20,7 @@ from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.policy import build_actor
 from locomotion.rollout import Rollout
 from locomotion.train.checkpoint import load_checkpoint
+from locomotion.train.off_policy import Means, OffPolicyRunner
 from locomotion.train.runner import TrainRequest, checkpoint_meta, train
 from tests.conftest import actions_from_weights, assert_runner_matches_env, run_cli
 

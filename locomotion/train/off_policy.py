@@ -13,18 +13,19 @@ import math
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch
 
-from locomotion.algos import ALGORITHMS
+from locomotion.algos import algorithm
+from locomotion.algos.common import OffPolicyAlgorithm
 from locomotion.algos.replay_buffer import ReplayBuffer
 from locomotion.config import OffPolicyConfig
+from locomotion.distributed import any_rank, broadcast_modules, init_process_group, ranks
 from locomotion.env.env import LocomotionEnv
-from locomotion.errors import LearnerDiverged, UserInputError, unknown_name
+from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import save_atomic
-from locomotion.train.distributed import any_rank, broadcast_modules, init_process_group, ranks
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import EpisodeReturns, RunWriter, device_clock
 
@@ -71,15 +72,16 @@ class OffPolicyRunner:
         graph: bool = True,
         interrupt: Interrupt | None = None,
     ):
-        if algo not in ALGORITHMS:
-            raise unknown_name("algorithm", algo, ALGORITHMS)
-        self.cfg: OffPolicyConfig = getattr(env.cfg.algo, algo)
+        entry = algorithm(algo)
+        assert entry.loop == "off_policy", f"{algo} is not an off-policy algorithm"
+        self.cfg: OffPolicyConfig = entry.settings(env.cfg)
         self.env, self.name, self.run_dir, self.deadline, self.meta = env, algo, run_dir, deadline, meta
         self.interrupt = interrupt
         self.purge_step: int | None = None
         critic_group = "critic" if "critic" in env.cfg.observations else "policy"
         obs_dims = {g: env.obs[g].shape[1] for g in dict.fromkeys(["policy", critic_group])}
-        self.algo = ALGORITHMS[algo](
+        implementation = cast("type[OffPolicyAlgorithm]", entry.load())
+        self.algo = implementation(
             self.cfg, obs_dims, env.num_actions, env.num_envs, critic_group, env.device
         )
         self.buffer = ReplayBuffer(
