@@ -50,7 +50,7 @@ def test_only_feet_touch_the_ground_when_standing(robot_scene):
     sim.ctrl.copy_(torch.tensor(robot_scene.joints.default_pos, dtype=torch.float32)[None])
     for _ in range(50):
         sim.step()
-    feet, falls = robot_scene.foot_contact, robot_scene.fall_contact
+    feet, falls = robot_scene.sensors["foot_contact"], robot_scene.sensors["fall_contact"]
     foot_found = sim.sensordata[0, feet.adr : feet.stop].reshape(feet.count, feet.width)[:, 0]
     assert (foot_found > 0).all()
     assert (sim.sensordata[0, falls.adr : falls.stop] == 0).all()

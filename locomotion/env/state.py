@@ -6,13 +6,16 @@ import torch
 
 from locomotion.rotations import rotate_inverse
 from locomotion.sim.batched import BatchedSim
-from locomotion.sim.scene import SensorBlock
+from locomotion.sim.sensors import SensorBlock
 
 
 class RobotState:
     """Derived state of every env's robot, refreshed by `update()` after each step and reset.
 
     Frames: `base_*_vel` and `projected_gravity` are in the base frame; positions are in the world.
+    `sensors` holds every block of the scene's sensor table (`locomotion.sim.sensors.SENSORS`) by
+    name, [N, count, width]: a term reads e.g. `state.sensors["foot_vel"]` [N, n_feet, 3]. The
+    contact quantities below are derived from those blocks.
     Every field is recomputed from the simulator's buffers by `update()`, except `last_joint_vel`,
     the one value carried between steps, which is written in place.
     """
@@ -43,17 +46,15 @@ class RobotState:
         self.joint_pos = sim.qpos[:, self._qpos_adr]  # [N, nj]
         self.joint_vel = sim.qvel[:, self._dof_adr]
         self.joint_torque = sim.actuator_force  # [N, nj] in actuator (= joint) order
-        scene = sim.scene
-        foot_contact = _block(sim, scene.foot_contact)  # [N, n_feet, 4]: found, force xyz
-        self.foot_contact = foot_contact[..., 0] > 0  # [N, n_feet]
-        self.foot_force = foot_contact[..., 1:]  # [N, n_feet, 3]
-        self.foot_pos = _block(sim, scene.foot_pos)  # [N, n_feet, 3]
-        self.foot_vel = _block(sim, scene.foot_vel)  # [N, n_feet, 3]
-        self.fall_contact = _block(sim, scene.fall_contact)[..., 0] > 0  # [N, n_fall]
-        block = scene.undesired_contact
-        self.undesired_contact = (
-            _block(sim, block)[..., 0] > 0 if block else torch.zeros_like(self.foot_contact[:, :0])
-        )
+        sensors = {name: _block(sim, block) for name, block in sim.scene.sensors.items()}
+        self.sensors = sensors  # [N, count, width] each
+        # A contact sensor's first value is the number of contacts found: touching means > 0.
+        self.foot_contact = sensors["foot_contact"][..., 0] > 0  # [N, n_feet]
+        self.foot_force = sensors["foot_contact"][..., 1:]  # [N, n_feet, 3]
+        self.fall_contact = sensors["fall_contact"][..., 0] > 0  # [N, n_fall]
+        self.undesired_contact = sensors["undesired_contact"][..., 0] > 0  # [N, n_undesired], maybe 0 wide
+        self.foot_pos = sensors["foot_pos"]  # [N, n_feet, 3]
+        self.foot_vel = sensors["foot_vel"]  # [N, n_feet, 3]
 
     @property
     def joint_acc(self) -> torch.Tensor:

@@ -1,7 +1,8 @@
 """Build a simulation scene from a robot descriptor: robot + ground + PD actuators + sensors.
 
 The robot's MJCF comes through `locomotion.sim.mjcf` (names checked, the descriptor's physics
-settings applied); feet and contact parts are bodies, geoms or sites (`locomotion.sim.parts`).
+settings applied); feet and contact parts are bodies, geoms or sites (`locomotion.sim.parts`). The
+sensors on them come from one table, `locomotion.sim.sensors.SENSORS`.
 
 The scene is compiled once on the host (C MuJoCo). `BatchedSim` copies it to the device for N worlds,
 and the viewer and the rollout files rebuild it from `Scene.xml`.
@@ -9,6 +10,7 @@ and the viewer and the rollout files rebuild it from `Scene.xml`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import mujoco
@@ -16,27 +18,12 @@ import numpy as np
 
 from locomotion.robot import JointTable, RobotDescriptor, joint_table
 from locomotion.sim.mjcf import compile_spec, robot_mjcf
-from locomotion.sim.parts import OBJECT_TYPE, Part
+from locomotion.sim.parts import Part
+from locomotion.sim.sensors import PartGroup, SensorBlock, add_sensors, sensor_blocks
 from locomotion.terrain.grid import Terrain
 
 GROUND = "floor"  # name of the ground geom (plane or heightfield); contact sensors refer to it
 SPAWN_CLEARANCE = 0.002  # m between the lowest robot point and the ground at the home pose
-
-_CONTACT_FOUND, _CONTACT_FORCE = 1, 2  # bits of a contact sensor's `data` attribute
-_REDUCE_NETFORCE = 3
-
-
-@dataclass(frozen=True)
-class SensorBlock:
-    """`count` consecutive sensors of `width` values each, starting at `adr` in sensordata."""
-
-    adr: int
-    count: int
-    width: int
-
-    @property
-    def stop(self) -> int:
-        return self.adr + self.count * self.width
 
 
 @dataclass(frozen=True)
@@ -51,11 +38,7 @@ class Scene:
     home_qpos: np.ndarray  # [nq] default pose standing on the ground
     base_body: int
     feet: tuple[Part, ...]  # the descriptor's feet, each a body, geom or site
-    foot_contact: SensorBlock  # per foot: found, force xyz
-    foot_pos: SensorBlock  # per foot: world position
-    foot_vel: SensorBlock  # per foot: world linear velocity
-    fall_contact: SensorBlock  # per fall body: contacts found
-    undesired_contact: SensorBlock | None  # per undesired-contact body: contacts found
+    sensors: Mapping[str, SensorBlock]  # by `SENSORS` row name: where each block lies in sensordata
     xml: str  # the scene as MJCF text; a heightfield's elevation is left out (see `compile_xml`)
     terrain: Terrain | None = None
 
@@ -72,7 +55,12 @@ def build_scene(robot: RobotDescriptor, dt: float = 0.005, terrain: Terrain | No
     else:
         _add_heightfield(spec, terrain, ground)
     _add_pd_actuators(spec, table)
-    _add_sensors(spec, mjcf.feet, mjcf.falls, mjcf.undesired)
+    parts: dict[PartGroup, tuple[Part, ...]] = {
+        "feet": mjcf.feet,
+        "fall_bodies": mjcf.falls,
+        "undesired_contact_bodies": mjcf.undesired,
+    }
+    add_sensors(spec, parts, GROUND)
 
     model = compile_spec(spec, robot)
     home = _home_qpos(model, robot, table)
@@ -91,15 +79,7 @@ def build_scene(robot: RobotDescriptor, dt: float = 0.005, terrain: Terrain | No
         home_qpos=home,
         base_body=model.body(robot.base_body).id,
         feet=mjcf.feet,
-        foot_contact=_sensor_block(model, "foot_contact", robot.feet),
-        foot_pos=_sensor_block(model, "foot_pos", robot.feet),
-        foot_vel=_sensor_block(model, "foot_vel", robot.feet),
-        fall_contact=_sensor_block(model, "fall_contact", robot.fall_bodies),
-        undesired_contact=(
-            _sensor_block(model, "undesired_contact", robot.undesired_contact_bodies)
-            if robot.undesired_contact_bodies
-            else None
-        ),
+        sensors=sensor_blocks(model, parts),
         xml=spec.to_xml(),
         terrain=terrain,
     )
@@ -164,46 +144,6 @@ def _add_pd_actuators(spec: mujoco.MjSpec, table: JointTable) -> None:
             forcelimited=True,
             forcerange=[-effort, effort],
         )
-
-
-def _add_sensors(
-    spec: mujoco.MjSpec, feet: tuple[Part, ...], falls: tuple[Part, ...], undesired: tuple[Part, ...]
-) -> None:
-    """Per foot: ground contact (found, net force), position and linear velocity; per fall and
-    undesired-contact part: ground contact found. Sensor names are `<block>/<part name>`."""
-
-    def ground_contact(name: str, part: Part, data: int) -> None:
-        spec.add_sensor(
-            name=name,
-            type=mujoco.mjtSensor.mjSENS_CONTACT,
-            objtype=OBJECT_TYPE[part.kind],
-            objname=part.name,
-            reftype=mujoco.mjtObj.mjOBJ_GEOM,
-            refname=GROUND,
-            intprm=[data, _REDUCE_NETFORCE, 1],
-        )
-
-    def frame(block: str, kind: mujoco.mjtSensor) -> None:
-        for foot in feet:
-            spec.add_sensor(
-                name=f"{block}/{foot.name}", type=kind, objtype=OBJECT_TYPE[foot.kind], objname=foot.name
-            )
-
-    for foot in feet:
-        ground_contact(f"foot_contact/{foot.name}", foot, _CONTACT_FOUND | _CONTACT_FORCE)
-    frame("foot_pos", mujoco.mjtSensor.mjSENS_FRAMEPOS)
-    frame("foot_vel", mujoco.mjtSensor.mjSENS_FRAMELINVEL)
-    for part in falls:
-        ground_contact(f"fall_contact/{part.name}", part, _CONTACT_FOUND)
-    for part in undesired:
-        ground_contact(f"undesired_contact/{part.name}", part, _CONTACT_FOUND)
-
-
-def _sensor_block(model: mujoco.MjModel, prefix: str, items: tuple[str, ...]) -> SensorBlock:
-    ids = [model.sensor(f"{prefix}/{item}").id for item in items]
-    adr, width = int(model.sensor_adr[ids[0]]), int(model.sensor_dim[ids[0]])
-    assert list(model.sensor_adr[ids]) == [adr + i * width for i in range(len(ids))], "sensors not contiguous"
-    return SensorBlock(adr=adr, count=len(ids), width=width)
 
 
 def _home_qpos(model: mujoco.MjModel, robot: RobotDescriptor, table: JointTable) -> np.ndarray:

@@ -108,7 +108,7 @@ def test_base_mass_differs_per_world_and_loads_the_feet(go1_scene, device):
     sim.ctrl.copy_(torch.tensor(go1_scene.joints.default_pos, dtype=torch.float32).expand(2, -1))
     for _ in range(100):
         sim.step()
-    block = go1_scene.foot_contact
+    block = go1_scene.sensors["foot_contact"]
     forces = sim.sensordata[:, block.adr : block.stop].reshape(2, block.count, block.width)[..., 1:]
     # At rest the feet carry the weight: |Σ F| = m g.
     weight = forces.sum(dim=1).norm(dim=-1)

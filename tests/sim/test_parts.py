@@ -23,7 +23,7 @@ def test_foot_geoms_inside_the_calves_carry_contact_position_and_force(quad_scen
     data = mujoco.MjData(model)
     data.qpos[:] = quad_scene.home_qpos
     mujoco.mj_forward(model, data)
-    block = quad_scene.foot_pos
+    block = quad_scene.sensors["foot_pos"]
     np.testing.assert_allclose(
         data.sensordata[block.adr : block.stop].reshape(4, 3),
         data.geom_xpos[[model.geom(f).id for f in feet]],
@@ -32,7 +32,7 @@ def test_foot_geoms_inside_the_calves_carry_contact_position_and_force(quad_scen
     sim.ctrl.copy_(torch.tensor(quad_scene.joints.default_pos, dtype=torch.float32)[None])
     for _ in range(50):  # 1 s standing under PD
         sim.step()
-    contact, pos, falls = quad_scene.foot_contact, quad_scene.foot_pos, quad_scene.fall_contact
+    contact, pos, falls = (quad_scene.sensors[k] for k in ("foot_contact", "foot_pos", "fall_contact"))
     found = sim.sensordata[0, contact.adr : contact.stop].reshape(4, 4)
     assert (found[:, 0] > 0).all()
     assert (sim.sensordata[0, falls.adr : falls.stop] == 0).all()
@@ -60,10 +60,11 @@ def test_a_site_foot_reads_the_contacts_inside_it_at_its_centre(tmp_path):
     data.qpos[:] = scene.home_qpos
     data.qpos[2] -= 0.004  # both feet 2 mm into the ground
     mujoco.mj_forward(model, data)
-    block = scene.foot_contact
+    block = scene.sensors["foot_contact"]
     # the left contact's point, 1 mm above the bottom of the foot sphere, lies 1 cm from the sole's
     # centre: inside its 2 cm sphere
     assert list(data.sensordata[block.adr : block.stop : block.width]) == [1, 1]
-    pos = data.sensordata[scene.foot_pos.adr : scene.foot_pos.stop].reshape(2, 3)
+    pos_block = scene.sensors["foot_pos"]
+    pos = data.sensordata[pos_block.adr : pos_block.stop].reshape(2, 3)
     np.testing.assert_allclose(pos[0], data.site_xpos[model.site("left_sole").id])
     np.testing.assert_allclose(pos[1], data.xipos[model.body("right_foot").id])  # a body: its COM
