@@ -68,7 +68,7 @@ class GaitMetrics:
         sums["landings"] += landing.sum(dim=1) * c
         self.air_time.masked_fill_(contact, 0.0)
         self.was_in_contact.copy_(contact)
-        sums["slip"] += (state.foot_vel[..., :2].norm(dim=-1) * contact).sum(dim=1) * c
+        sums["slip"] += (state.sensors["foot_vel"][..., :2].norm(dim=-1) * contact).sum(dim=1) * c
         sums["contacts"] += contact.sum(dim=1) * c
         sums["height"] += (state.base_pos[:, 2] - env.ground_height(state.base_pos[:, :2])) * c
         roll, pitch = roll_pitch(state.base_quat)

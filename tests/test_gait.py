@@ -31,7 +31,7 @@ def crafted_env():
     """One robot of 10 kg under g = 10, one foot, two joints, on flat ground."""
     state = SimpleNamespace(
         foot_contact=torch.tensor([[True]]),
-        foot_vel=torch.zeros(1, 1, 3),
+        sensors={"foot_vel": torch.zeros(1, 1, 3)},
         base_pos=torch.tensor([[0.0, 0.0, 0.3]]),
         base_quat=torch.tensor([[1.0, 0.0, 0.0, 0.0]]),
         joint_torque=torch.tensor([[3.0, 4.0]]),
@@ -61,7 +61,7 @@ def test_gait_measures_on_crafted_steps():
     # the foot is down, up for two steps, then lands sliding at (3, 4) m/s; the base pitches ±0.2 rad
     for contact, pitch in ((True, 0.2), (False, -0.2), (False, 0.2), (True, -0.2)):
         env.state.foot_contact = torch.tensor([[contact]])
-        env.state.foot_vel = torch.tensor([[[3.0, 4.0, 0.0]]]) if contact else torch.zeros(1, 1, 3)
+        env.state.sensors["foot_vel"] = torch.tensor([[[3.0, 4.0, 0.0]]]) if contact else torch.zeros(1, 1, 3)
         env.state.base_quat = torch.tensor([[math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]])
         gait.add(counted)
     summary = gait.summary(counted)

@@ -94,7 +94,7 @@ def undesired_contacts(env: LocomotionEnv) -> torch.Tensor:
 @register
 def feet_slip(env: LocomotionEnv) -> torch.Tensor:
     """Σ over feet in contact of ‖v_foot,xy‖²."""
-    speed = env.state.foot_vel[..., :2].square().sum(dim=-1)  # [N, n_feet]
+    speed = env.state.sensors["foot_vel"][..., :2].square().sum(dim=-1)  # [N, n_feet]
     return (speed * env.state.foot_contact).sum(dim=1)
 
 

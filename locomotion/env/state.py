@@ -53,8 +53,6 @@ class RobotState:
         self.foot_force = sensors["foot_contact"][..., 1:]  # [N, n_feet, 3]
         self.fall_contact = sensors["fall_contact"][..., 0] > 0  # [N, n_fall]
         self.undesired_contact = sensors["undesired_contact"][..., 0] > 0  # [N, n_undesired], maybe 0 wide
-        self.foot_pos = sensors["foot_pos"]  # [N, n_feet, 3]
-        self.foot_vel = sensors["foot_vel"]  # [N, n_feet, 3]
 
     @property
     def joint_acc(self) -> torch.Tensor:

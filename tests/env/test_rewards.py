@@ -25,7 +25,7 @@ def crafted(**state) -> SimpleNamespace:
         "joint_torque": torch.zeros(2, 2),
         "joint_acc": torch.zeros(2, 2),
         "foot_contact": torch.zeros(2, 2, dtype=torch.bool),
-        "foot_vel": torch.zeros(2, 2, 3),
+        "sensors": {"foot_vel": torch.zeros(2, 2, 3)},
         "undesired_contact": torch.zeros(2, 3, dtype=torch.bool),
         "base_pos": torch.zeros(2, 3),
     }
@@ -89,7 +89,9 @@ def test_contact_slip_height_and_standing_terms():
     env = crafted(
         undesired_contact=torch.tensor([[True, False, True], [False, False, False]]),
         foot_contact=torch.tensor([[True, False], [True, True]]),
-        foot_vel=torch.tensor([[[0.3, 0.4, 9.0], [5.0, 5.0, 0.0]], [[0.1, 0.0, 0.0], [0.0, 0.2, 0.0]]]),
+        sensors={
+            "foot_vel": torch.tensor([[[0.3, 0.4, 9.0], [5.0, 5.0, 0.0]], [[0.1, 0.0, 0.0], [0.0, 0.2, 0.0]]])
+        },
         base_pos=torch.tensor([[0.0, 0.0, 0.25], [0.0, 0.0, 0.30]]),
         joint_pos=torch.tensor([[0.1, -0.2], [0.1, -0.2]]),
         commands=torch.tensor([[0.0, 0.05, 0.0], [1.0, 0.0, 0.0]]),
