@@ -39,6 +39,7 @@ import torch
 from locomotion.env.env import LocomotionEnv, StepResult
 from locomotion.errors import UserInputError
 from locomotion.sim.scene import GROUND, compile_xml
+from locomotion.sim.sensors import sensor_name
 
 FORMAT = "locomotion-rollout"
 VERSION = 1
@@ -284,7 +285,7 @@ def _check_scene(rollout: Rollout, path: Path) -> None:
         (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, GROUND) < 0, f"no ground geom {GROUND!r}"),
         (
             any(
-                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"foot_pos/{f}") < 0
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, sensor_name("foot_pos", f)) < 0
                 for f in rollout.foot_names
             ),
             f"not every foot of {rollout.foot_names} (a foot_pos/<foot> sensor each)",

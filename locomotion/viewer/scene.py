@@ -20,6 +20,7 @@ from locomotion.errors import UserInputError
 from locomotion.rollout import Frame
 from locomotion.rotations import rotate
 from locomotion.sim.scene import GROUND
+from locomotion.sim.sensors import sensor_name
 
 VISIBLE_GROUPS = (0, 1, 2)  # the geom groups MuJoCo's own viewer shows by default
 CONTACT_RGB = (230, 60, 40)
@@ -140,10 +141,11 @@ def foot_anchors(model: mujoco.MjModel, foot_names: list[str]) -> tuple[np.ndarr
     which the foot is (a descriptor's feet are bodies, geoms or sites)."""
     bodies, offsets = [], []
     for name in foot_names:
-        sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"foot_pos/{name}")
-        if sensor < 0:
-            raise UserInputError(f"The scene has no sensor foot_pos/{name} for its foot {name!r}")
-        kind, obj = model.sensor_objtype[sensor], model.sensor_objid[sensor]
+        sensor = sensor_name("foot_pos", name)
+        sensor_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, sensor)
+        if sensor_id < 0:
+            raise UserInputError(f"The scene has no sensor {sensor} for its foot {name!r}")
+        kind, obj = model.sensor_objtype[sensor_id], model.sensor_objid[sensor_id]
         if kind == mujoco.mjtObj.mjOBJ_GEOM:
             bodies.append(model.geom_bodyid[obj])
             offsets.append(model.geom_pos[obj])
