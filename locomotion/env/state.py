@@ -13,11 +13,13 @@ class RobotState:
     """Derived state of every env's robot, refreshed by `update()` after each step and reset.
 
     Frames: `base_*_vel` and `projected_gravity` are in the base frame; positions are in the world.
-    `sensors` holds every block of the scene's sensor table (`locomotion.sim.sensors.SENSORS`) by
-    name, [N, count, width]: a term reads e.g. `state.sensors["foot_vel"]` [N, n_feet, 3]. The
-    contact quantities below are derived from those blocks.
     Every field is recomputed from the simulator's buffers by `update()`, except `last_joint_vel`,
     the one value carried between steps, which is written in place.
+
+    `sensors` holds each block of the scene's sensor table (`locomotion.sim.sensors.SENSORS`) by
+    name, [N, count, width]: a term reads e.g. `state.sensors["foot_vel"]` [N, n_feet, 3]. The
+    contact fields (`foot_contact`, `foot_force`, `fall_contact`, `undesired_contact`) are derived
+    from those blocks, here and nowhere else.
     """
 
     def __init__(self, sim: BatchedSim, policy_dt: float):
