@@ -11,115 +11,15 @@ too, so that the first meeting it is found exactly.
 from __future__ import annotations
 
 import argparse
-import csv
-import re
-from collections.abc import Callable
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
-from locomotion.config import read_config
-from locomotion.evaluate import eval_env, evaluate
-from locomotion.train.logger import read_metrics
-
-
-@dataclass(frozen=True)
-class Bar:
-    lin: float  # m/s, most lin-vel error
-    yaw: float  # rad/s, most yaw-rate error
-    falls: float  # most fall rate
-
-    def met(self, m: dict[str, float]) -> bool:
-        return (
-            m["lin_vel_error"] <= self.lin
-            and m["yaw_rate_error"] <= self.yaw
-            and m["fall_rate"] <= self.falls
-        )
-
-
-def add_bar_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--bar-lin", type=float, default=0.15, help="m/s")
-    parser.add_argument("--bar-yaw", type=float, default=0.2, help="rad/s")
-    parser.add_argument("--bar-falls", type=float, default=0.02, help="fraction")
-
-
-def bar_from(args: argparse.Namespace) -> Bar:
-    return Bar(args.bar_lin, args.bar_yaw, args.bar_falls)
-
-
-def run_dir_arg(text: str) -> Path:
-    """An argparse type: a training run's directory (it holds config.json and metrics.csv)."""
-    path = Path(text)
-    missing = [name for name in ("config.json", "metrics.csv") if not (path / name).is_file()]
-    if missing:
-        raise argparse.ArgumentTypeError(f"{path} is not a run directory (no {', '.join(missing)})")
-    return path
-
-
-def minutes_by_iteration(run_dir: Path) -> dict[int, float]:
-    # Perf/steps_per_s: every algorithm logs it, every iteration
-    return {it: wall / 60 for it, wall, _ in read_metrics(run_dir)["Perf/steps_per_s"]}
-
-
-def evaluated_indices(count: int, every: int, meets: Callable[[int], bool]) -> list[int]:
-    """The checkpoint indices to evaluate, asking `meets(index)` once per index: every `every`-th
-    and the last; then the ones skipped just before the first that met the bar, in order, until one
-    meets it. So the first index meeting the bar is exact (after the last evaluated one missing it)."""
-    coarse = sorted(set(range(0, count, every)) | {count - 1})
-    met = {index: meets(index) for index in coarse}
-    first = next((index for index in coarse if met[index]), None)
-    if first is not None and first > 0:
-        for index in range(coarse[coarse.index(first) - 1] + 1, first):
-            met[index] = meets(index)
-            if met[index]:
-                break
-    return sorted(met)
-
-
-def eval_curve(run_dir: Path, bar: Bar, every: int = 1, device: str | None = None) -> list[dict[str, Any]]:
-    """One row per checkpoint of `evaluated_indices`, printed as it comes and written to
-    RUN_DIR/eval_curve.csv in iteration order."""
-    checkpoints = sorted(
-        (int(m.group(1)), p)
-        for p in run_dir.glob("model_*.pt")
-        if (m := re.fullmatch(r"model_(\d+)\.pt", p.name))
-    )
-    minutes = minutes_by_iteration(run_dir)
-    env = eval_env(read_config(run_dir / "config.json"), None, device)
-    rows: dict[int, dict[str, Any]] = {}
-    print(f"{'iter':>6} {'min':>6} {'lin m/s':>8} {'yaw rad/s':>9} {'falls':>6}  bar")
-
-    def meets(index: int) -> bool:
-        iteration, path = checkpoints[index]
-        m = evaluate(env, path).overall
-        row = {"iteration": iteration, "minutes": round(minutes.get(iteration, float("nan")), 2), **m}
-        row["bar"] = bar.met(m)
-        rows[index] = row
-        print(
-            f"{iteration:6d} {row['minutes']:6.2f} {m['lin_vel_error']:8.3f} {m['yaw_rate_error']:9.3f} "
-            f"{100 * m['fall_rate']:5.1f}%  {'met' if row['bar'] else '-'}",
-            flush=True,
-        )
-        return row["bar"]
-
-    ordered = [rows[index] for index in evaluated_indices(len(checkpoints), every, meets)]
-    with open(run_dir / "eval_curve.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(ordered[0]))
-        writer.writeheader()
-        writer.writerows(ordered)
-    return ordered
-
-
-def first_met(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
-    return next((r for r in rows if r["bar"]), None)
-
-
-def holds_after_first(rows: list[dict[str, Any]]) -> bool | None:
-    """Whether every evaluated checkpoint after the first meeting the bar meets it too (None: never met)."""
-    first = first_met(rows)
-    if first is None:
-        return None
-    return all(r["bar"] for r in rows if r["iteration"] > first["iteration"])
+from locomotion.time_to_bar import (
+    add_bar_options,
+    bar_from,
+    eval_curve,
+    first_met,
+    holds_after_first,
+    run_dir_arg,
+)
 
 
 def main() -> None:

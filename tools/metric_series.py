@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from eval_curve import run_dir_arg
-
+from locomotion.time_to_bar import run_dir_arg
 from locomotion.train.logger import read_metrics
 
 

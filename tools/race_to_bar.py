@@ -19,19 +19,24 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import statistics
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
-from eval_curve import add_bar_options, bar_from, eval_curve, first_met, holds_after_first
-
 from locomotion.cli.common import check_output_dir, positive
 from locomotion.cli.train import ALGORITHMS
 from locomotion.config import load_task
 from locomotion.errors import UserInputError
+from locomotion.time_to_bar import (
+    add_bar_options,
+    bar_from,
+    eval_curve,
+    first_met,
+    holds_after_first,
+    over_seeds,
+)
 from locomotion.train.logger import read_metrics
 
 
@@ -71,24 +76,6 @@ def race_row(run_dir: Path, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "last_fall_rate": round(last["fall_rate"], 3),
         "env_steps_per_s": second_half_median(metrics["Perf/steps_per_s"]),
         "updates_per_s": second_half_median(metrics.get("Perf/updates_per_s", [])),  # SAC and TD3
-    }
-
-
-def over_seeds(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Median and worst minutes to the bar over one algorithm's seeds; a seed that never met the bar
-    makes the worst "not met" (and the median, when it is half of them or more)."""
-    minutes = sorted(math.inf if r["minutes_to_bar"] is None else r["minutes_to_bar"] for r in rows)
-    median, worst = statistics.median(minutes), minutes[-1]
-
-    def shown(value: float) -> float | str:
-        return "not met" if math.isinf(value) else round(value, 2)
-
-    return {
-        "algo": rows[0]["algo"],
-        "seeds": len(rows),
-        "median_minutes_to_bar": shown(median),
-        "worst_minutes_to_bar": shown(worst),
-        "every_seed_holds": all(r["holds_after"] for r in rows),
     }
 
 

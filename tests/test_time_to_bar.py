@@ -1,5 +1,6 @@
-"""tools/eval_curve.py: which checkpoints are evaluated to find the first that meets a bar;
-tools/race_to_bar.py's checks of its arguments; tools/metric_series.py's table."""
+"""locomotion/time_to_bar.py: which checkpoints are evaluated to find the first that meets a bar, and
+the summary over seeds; its tools' command lines: tools/race_to_bar.py's checks of its arguments and
+tools/metric_series.py's table."""
 
 import subprocess
 import sys
@@ -7,9 +8,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "tools"))
-
-from eval_curve import evaluated_indices
+from locomotion.time_to_bar import evaluated_indices, holds_after_first, over_seeds
 
 
 def search(count: int, every: int, first_meeting: int | None) -> tuple[list[int], list[int]]:
@@ -84,9 +83,6 @@ def test_metric_series_tabulates_a_run_and_says_when_it_peaked_and_reached_a_val
 
 
 def test_a_bar_is_held_only_if_every_later_checkpoint_meets_it():
-    from eval_curve import holds_after_first
-    from race_to_bar import over_seeds
-
     def rows(*bars):
         return [{"iteration": 10 * i, "bar": bar} for i, bar in enumerate(bars)]
 
