@@ -1,5 +1,6 @@
-"""Running a policy in the env: `play` (headless, optionally recorded), the fixed-seed `eval`, and
-`eval --terrain-matrix` (every terrain type × difficulty)."""
+"""Running a policy in the env and measuring its tracking (`run_policy`, `TrackingMetrics`): the
+fixed-seed `eval`, and `eval --terrain-matrix` (every terrain type × difficulty). `play` is in
+`locomotion/play.py`."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from locomotion.errors import UserInputError
 from locomotion.gait import GaitMetrics
 from locomotion.plots import save_heatmaps
 from locomotion.policy import policy_for
-from locomotion.rollout import Recorder, Rollout
+from locomotion.rollout import Recorder
 from locomotion.sim.capture import CapturedStep
 from locomotion.terrain.grid import column_types, level_params
 
@@ -104,25 +105,6 @@ def run_policy(
         result = step()
         if recorder is not None:  # reads the env's state, so outside the graph
             recorder.add(result)
-
-
-def play(
-    task: TaskConfig,
-    checkpoint: Path | str,
-    num_envs: int,
-    steps: int,
-    device: str | None,
-    record: bool = False,
-    graph: bool = True,
-) -> tuple[dict[str, float], Rollout | None]:
-    """The tracking metrics of `steps` steps of the checkpoint's policy (or a `NO_NETWORK` one), and
-    the rollout when `record` is on."""
-    env = LocomotionEnv(for_play(task), num_envs, device=device, seed=0)
-    # errors count after a 1 s warm-up, or after half of a shorter run, so that some steps count
-    metrics = TrackingMetrics(env, warmup_steps=min(round(1.0 / env.step_dt), steps // 2))
-    recorder = Recorder(env, str(checkpoint)) if record else None
-    run_policy(env, checkpoint, steps, metrics, recorder, graph=graph)
-    return metrics.summary(), recorder.rollout() if recorder is not None else None
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from locomotion.config import load_task
-from locomotion.evaluate import play
+from locomotion.play import play
 from locomotion.policy import bundled_policy
 from locomotion.rollout import Rollout
 from locomotion.video import Panel, VideoSettings

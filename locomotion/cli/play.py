@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> None:
             f"--policy {args.policy} runs no checkpoint; give the task or the run directory of {args.task}"
         )
     from locomotion.cli.runs import task_and_checkpoint, task_of
-    from locomotion.evaluate import play
+    from locomotion.play import play
 
     if args.policy:
         task, source = task_of(args.task), args.policy

@@ -17,7 +17,7 @@ import zstandard
 from websockets.sync.client import connect
 
 from locomotion.config import load_task
-from locomotion.evaluate import play
+from locomotion.play import play
 from locomotion.policy import bundled_policy
 from locomotion.rollout import Frame
 from locomotion.sim.scene import Scene
