@@ -1,4 +1,4 @@
-"""Options shared by the commands that build envs.
+"""Options and argument types shared by the commands (env, device, overrides, the viewers' server).
 
 Every `locomotion/cli/` module imports only the standard library and light modules of ours at its
 top, so that `locomotion --help` and each `SUBCOMMAND --help` answer at once: torch, Warp, MuJoCo,
@@ -16,6 +16,8 @@ from locomotion.errors import UserInputError, note
 CPU_NUM_ENVS = 64
 GPU_NUM_ENVS = 4096
 TARGET_HELP = "bundled task name, task .toml path, run directory, or a checkpoint (model_<i>.pt) in one"
+DEFAULT_HOST = "127.0.0.1"  # this machine only, unless --host says otherwise
+DEFAULT_PORT = 8080
 
 
 class _DefaultsFormatter(argparse.HelpFormatter):
@@ -58,6 +60,12 @@ def add_overrides(parser: argparse.ArgumentParser) -> None:
         help="override a task config field, e.g. rewards.feet_air_time.weight=0.5; repeatable "
         "(`locomotion config TASK` lists every field, its type, default and range)",
     )
+
+
+def add_server_options(parser: argparse.ArgumentParser) -> None:
+    """--port and --host of the browser viewers (`replay` and `play --viewer`)."""
+    parser.add_argument("--port", type=port, default=DEFAULT_PORT, help="port to serve the viewer on")
+    parser.add_argument("--host", default=DEFAULT_HOST, help="address to serve on (0.0.0.0: every interface)")
 
 
 def positive(text: str) -> int:

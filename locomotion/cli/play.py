@@ -10,12 +10,13 @@ from locomotion.cli.common import (
     TARGET_HELP,
     add_eager_option,
     add_env_options,
+    add_server_options,
     check_output_file,
     device_and_envs,
     formatter,
     positive,
 )
-from locomotion.cli.replay import add_server_options, add_video_options, prepare_video, render_video
+from locomotion.cli.replay import add_video_options, prepare_video, render_video
 from locomotion.errors import UserInputError
 
 

@@ -7,14 +7,11 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from locomotion.cli.common import check_output_file, formatter, port, positive_float
+from locomotion.cli.common import add_server_options, check_output_file, formatter, positive_float
 from locomotion.errors import UserInputError
 
 if TYPE_CHECKING:
     from locomotion.rollout import Rollout
-
-DEFAULT_HOST = "127.0.0.1"  # this machine only, unless --host says otherwise
-DEFAULT_PORT = 8080
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -33,12 +30,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     add_video_options(p)
     p.set_defaults(func=run)
-
-
-def add_server_options(parser: argparse.ArgumentParser) -> None:
-    """--port and --host of the browser viewers (here and in `play --viewer`)."""
-    parser.add_argument("--port", type=port, default=DEFAULT_PORT, help="port to serve the viewer on")
-    parser.add_argument("--host", default=DEFAULT_HOST, help="address to serve on (0.0.0.0: every interface)")
 
 
 def add_video_options(parser: argparse.ArgumentParser) -> None:
