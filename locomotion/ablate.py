@@ -23,7 +23,7 @@ from locomotion.config import TaskConfig, load_task
 from locomotion.env.managers import check_terms
 from locomotion.errors import UserInputError
 from locomotion.evaluate import eval_env, evaluate, save_terrain_matrix, terrain_matrix
-from locomotion.plots import save_curves, save_heatmaps
+from locomotion.figures import save_curves, save_heatmaps
 from locomotion.train.logger import read_metrics
 from locomotion.train.runner import TrainRequest, train
 

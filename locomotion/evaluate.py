@@ -18,8 +18,8 @@ from locomotion.config import TaskConfig, TerrainConfig, for_play
 from locomotion.deploy import command_label, format_table
 from locomotion.env.env import LocomotionEnv, StepResult
 from locomotion.errors import UserInputError
+from locomotion.figures import save_heatmaps
 from locomotion.gait import GaitMetrics
-from locomotion.plots import save_heatmaps
 from locomotion.policy import policy_for
 from locomotion.rollout import Recorder
 from locomotion.sim.capture import CapturedStep

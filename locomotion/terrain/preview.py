@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from locomotion.plots import pyplot
+from locomotion.figures import pyplot
 from locomotion.terrain.grid import Terrain
 
 

@@ -30,9 +30,9 @@ from locomotion.viewer.controls import (
     overview_camera,
     place_camera,
 )
-from locomotion.viewer.plots import PLOT_EVERY, WINDOW_S, TrackingPlots
 from locomotion.viewer.protocol import LiveSource
 from locomotion.viewer.scene import RobotView, add_floor, robot_offsets
+from locomotion.viewer.tracking_plots import PLOT_EVERY, WINDOW_S, TrackingPlots
 
 
 @dataclass(frozen=True)

@@ -30,9 +30,9 @@ from locomotion.viewer.controls import (
     follow_camera,
     overview_camera,
 )
-from locomotion.viewer.plots import PLOT_EVERY, WINDOW_S, TrackingPlots
 from locomotion.viewer.scene import RobotView, add_floor, base_body, floor_is_flat, robot_offsets, robot_size
 from locomotion.viewer.server import start_server
+from locomotion.viewer.tracking_plots import PLOT_EVERY, WINDOW_S, TrackingPlots
 
 GAP = 1.0  # m between the ground that the robots of neighbouring files walk on
 

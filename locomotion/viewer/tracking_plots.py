@@ -1,4 +1,5 @@
-"""Plots of one robot over a window of steps: commanded vs actual velocity, and each reward term."""
+"""The viewer's live plots (viser uPlot) of one robot over a window of steps: commanded vs actual
+velocity, and each reward term."""
 
 from __future__ import annotations
 

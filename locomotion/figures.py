@@ -1,4 +1,5 @@
-"""Figures for eval and ablation reports (matplotlib, drawn off-screen)."""
+"""Figures saved to files for eval and ablation reports (matplotlib, drawn off-screen): terrain-matrix
+heatmaps and learning curves."""
 
 from __future__ import annotations
 
