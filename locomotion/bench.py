@@ -10,7 +10,7 @@ import torch
 
 from locomotion.robot import load_robot
 from locomotion.sim.batched import BatchedSim
-from locomotion.sim.pd import JointTargets
+from locomotion.sim.joint_targets import JointTargets
 from locomotion.sim.scene import build_scene
 
 

@@ -19,7 +19,7 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 [[ -f "$module" ]] || { echo "mutation.sh: no such module: $module" >&2; exit 2; }
 case "$module" in
-  locomotion/env/* | locomotion/algos/* | locomotion/terrain/* | locomotion/sim/pd.py | locomotion/train/*) ;;
+  locomotion/env/* | locomotion/algos/* | locomotion/terrain/* | locomotion/sim/joint_targets.py | locomotion/train/*) ;;
   *) echo "mutation.sh: $module is outside [tool.mutmut] only_mutate in pyproject.toml" >&2; exit 2 ;;
 esac
 mutmut="${MUTMUT:-mutmut}"
@@ -29,7 +29,7 @@ command -v "$mutmut" >/dev/null || { echo "mutation.sh: no $mutmut: pip install 
 # functions they ran, so mutmut could not select them anyway).
 if [[ -z "${TESTS:-}" ]]; then
   case "$module" in
-    locomotion/sim/pd.py) TESTS="tests/sim/test_pd.py tests/env/test_observations.py" ;;
+    locomotion/sim/joint_targets.py) TESTS="tests/sim/test_joint_targets.py tests/env/test_observations.py" ;;
     locomotion/env/*) TESTS="tests/env" ;;
     locomotion/algos/offpolicy.py) TESTS="tests/algos/test_offpolicy.py tests/train/test_graph_safety.py" ;;
     locomotion/algos/*) TESTS="tests/algos/test_common.py tests/algos/test_sac.py tests/algos/test_td3.py

@@ -17,7 +17,7 @@ from locomotion.errors import UserInputError
 from locomotion.robot import load_robot
 from locomotion.rotations import yaw
 from locomotion.sim.batched import BatchedSim
-from locomotion.sim.pd import JointTargets
+from locomotion.sim.joint_targets import JointTargets
 from locomotion.sim.safety import SafetyFilter
 from locomotion.sim.scene import build_scene
 from locomotion.terrain.curriculum import TerrainCurriculum

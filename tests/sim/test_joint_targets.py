@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from locomotion.sim.batched import BatchedSim
-from locomotion.sim.pd import JointTargets
+from locomotion.sim.joint_targets import JointTargets
 
 
 def test_targets_are_default_plus_scaled_action():
