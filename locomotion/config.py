@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+from locomotion.checked_dataclasses import REST, build, read_toml, to_dict
 from locomotion.errors import UserInputError
 from locomotion.files import write_text_atomic
 from locomotion.paths import data_dir, resolve
@@ -31,7 +32,6 @@ from locomotion.ranges import (
     POSITIVE,
     Range,
 )
-from locomotion.typed import REST, build, read_toml, to_dict
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
+from locomotion.checked_dataclasses import LOADED, REST, keyword_parameters, resolve_annotation
 from locomotion.config import TaskConfig
 from locomotion.env.managers import check_terms
 from locomotion.env.observations import OBSERVATIONS
@@ -25,7 +26,6 @@ from locomotion.env.rewards import REWARDS
 from locomotion.env.terminations import TERMINATIONS
 from locomotion.ranges import range_of
 from locomotion.terrain.grid import level_params
-from locomotion.typed import LOADED, REST, keyword_parameters, resolve_annotation
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 

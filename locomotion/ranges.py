@@ -6,9 +6,10 @@
 
 A `Range` bounds a number, or each number of a tuple or a dict's values; `ordered` makes a pair a
 range [lo, hi] whose ends must be in order. A bound that is a string names another field of the same
-table, for relations between settings. `typed.build` checks every `Annotated` field (and every term
-parameter, through the registry) and raises `UserInputError` naming the key, its value and the range.
-Every float must also be finite, which `typed` checks for all floats, ranged or not.
+table, for relations between settings. `checked_dataclasses.build` checks every `Annotated` field (and
+every term parameter, through the registry) and raises `UserInputError` naming the key, its value and
+the range. Every float must also be finite, which `checked_dataclasses` checks for all floats, ranged
+or not.
 """
 
 from __future__ import annotations

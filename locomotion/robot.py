@@ -20,10 +20,10 @@ from typing import Annotated, Literal, TypeVar
 
 import numpy as np
 
+from locomotion.checked_dataclasses import LOADED, build, read_toml
 from locomotion.errors import UserInputError, unknown_name
 from locomotion.paths import data_dir, resolve
 from locomotion.ranges import FINITE, NON_NEGATIVE, POSITIVE
-from locomotion.typed import LOADED, build, read_toml
 
 V = TypeVar("V")
 

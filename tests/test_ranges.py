@@ -16,6 +16,14 @@ from typing import Any
 
 import pytest
 
+from locomotion.checked_dataclasses import (
+    REST,
+    build,
+    check_params,
+    keyword_parameters,
+    read_toml,
+    resolve_annotation,
+)
 from locomotion.config import TaskConfig, bundled_tasks, config_from_dict
 from locomotion.env.managers import check_terms
 from locomotion.env.observations import OBSERVATIONS
@@ -26,7 +34,6 @@ from locomotion.errors import UserInputError
 from locomotion.ranges import POSITIVE, Range, range_of
 from locomotion.robot import RobotDescriptor, bundled_robots
 from locomotion.terrain.tiles import TILE_TYPES
-from locomotion.typed import REST, build, check_params, keyword_parameters, read_toml, resolve_annotation
 
 
 def test_messages_name_the_key_the_value_and_the_range():

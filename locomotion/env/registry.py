@@ -14,8 +14,8 @@ from typing import Any, cast
 
 import torch
 
+from locomotion.checked_dataclasses import check_params
 from locomotion.errors import unknown_name
-from locomotion.typed import check_params
 
 TermFn = Callable[[Any], torch.Tensor]
 

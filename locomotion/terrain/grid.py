@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from locomotion.checked_dataclasses import check_params
 from locomotion.config import TerrainConfig
 from locomotion.errors import UserInputError, unknown_name
 from locomotion.terrain.tiles import TILE_TYPES, tile_params
-from locomotion.typed import check_params
 
 SPAWN_RADIUS = 0.5  # m: a robot spawns above the highest ground within this distance of a tile centre
 

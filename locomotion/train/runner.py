@@ -22,6 +22,7 @@ from rsl_rl.runners import OnPolicyRunner
 
 import locomotion
 from locomotion.algos.offpolicy import OffPolicyRunner
+from locomotion.checked_dataclasses import to_dict
 from locomotion.config import TaskConfig, save_config
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
@@ -46,7 +47,6 @@ from locomotion.train.ppo import rsl_rl_cfg
 from locomotion.train.run_dir import new_run_dir
 from locomotion.train.vecenv import RslRlVecEnv
 from locomotion.train.wandb_sink import LoggerSettings
-from locomotion.typed import to_dict
 
 CHECKPOINT_FORMAT = 1
 

@@ -6,8 +6,8 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from locomotion.checked_dataclasses import to_dict
 from locomotion.env.env import LocomotionEnv
-from locomotion.typed import to_dict
 
 
 class RslRlVecEnv(VecEnv):

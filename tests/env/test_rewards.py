@@ -8,9 +8,9 @@ from types import SimpleNamespace
 import pytest
 import torch
 
+from locomotion.checked_dataclasses import check_params
 from locomotion.env import rewards
 from locomotion.errors import UserInputError
-from locomotion.typed import check_params
 
 
 def crafted(**state) -> SimpleNamespace:

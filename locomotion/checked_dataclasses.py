@@ -1,4 +1,5 @@
-"""Build frozen dataclasses from parsed TOML, checking every key, type and range.
+"""Build frozen dataclasses from parsed TOML or JSON, checking every key, type and range; `to_dict`
+turns them back into plain dicts.
 
 One mechanism serves robot descriptors and task files alike: an unknown key, a missing key, a
 wrongly typed value, a non-finite float or a value outside the `Range` declared beside its type
