@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from locomotion.checked_dataclasses import REST, build, read_toml, to_dict
-from locomotion.errors import UserInputError
+from locomotion.errors import UserInputError, did_you_mean
 from locomotion.files import write_text_atomic
 from locomotion.paths import data_dir, resolve
 from locomotion.ranges import (
@@ -55,12 +55,14 @@ class SafetyConfig:
 
 @dataclass(frozen=True)
 class CommandCurriculumConfig:
-    """Widen the vx range by `step` whenever episodes track it better than `threshold` of the max."""
+    """Widen the vx range by `step` whenever episodes earn more than `threshold` of `reward`'s maximum
+    (the term's weight, per second)."""
 
     enabled: bool = False
     max_lin_vel_x: Annotated[tuple[float, float], ORDERED] = (-2.0, 2.0)
     step: Annotated[float, POSITIVE] = 0.1
     threshold: Annotated[float, FRACTION] = 0.8
+    reward: str = "track_lin_vel_xy"  # the reward term that judges tracking: one of the task's rewards
 
 
 @dataclass(frozen=True)
@@ -300,6 +302,15 @@ class TaskConfig:
     terrain: TerrainConfig = TerrainConfig()
     eval: EvalConfig = EvalConfig()
     algo: AlgoConfig = AlgoConfig()
+
+    def __post_init__(self) -> None:
+        """The relations between tables, checked however the task is built (a file, --set, `replace`)."""
+        reward = self.commands.curriculum.reward
+        if self.commands.curriculum.enabled and reward not in self.rewards:
+            raise UserInputError(
+                f"commands.curriculum.reward: {reward!r} is not a reward term of this task."
+                f"{did_you_mean(reward, self.rewards)} Its reward terms are: {sorted(self.rewards)}"
+            )
 
     @property
     def policy_dt(self) -> float:

@@ -72,6 +72,19 @@ def test_resolved_config_round_trips(tmp_path):
     assert read_config(tmp_path / "config.json") == task
 
 
+def test_the_command_curriculum_follows_a_reward_term_of_the_task():
+    task = load_task("go1-flat", ("commands.curriculum.enabled=true",))
+    assert task.commands.curriculum.reward == "track_lin_vel_xy"  # the default, a term of every bundled task
+    with pytest.raises(
+        UserInputError,
+        match=r"^commands.curriculum.reward: 'track_lin_vel' is not a reward term of this task. "
+        r"Did you mean 'track_lin_vel_xy'\? Its reward terms are: \['action_rate', .*\]$",
+    ):
+        load_task(
+            "go1-flat", ("commands.curriculum.enabled=true", "commands.curriculum.reward=track_lin_vel")
+        )
+
+
 def test_play_turns_randomization_and_noise_off():
     task = for_play(load_task("go1-flat"))
     assert not task.randomization.enabled and not task.randomization.pushes

@@ -13,7 +13,6 @@ from locomotion.env.commands import VelocityCommand
 from locomotion.env.managers import EpisodeLog, ObservationManager, RewardManager, TerminationManager
 from locomotion.env.randomization import Randomizer
 from locomotion.env.state import RobotState
-from locomotion.errors import UserInputError
 from locomotion.robot import load_robot
 from locomotion.rotations import yaw
 from locomotion.sim.batched import BatchedSim
@@ -92,10 +91,6 @@ class LocomotionEnv:
         self.randomizer = Randomizer(cfg.randomization, self.sim, self.generator)
         self.rewards = RewardManager(cfg.rewards, self, cfg.only_positive_rewards)
         self.terminations = TerminationManager(cfg.terminations, self)
-        if cfg.commands.curriculum.enabled and "track_lin_vel_xy" not in cfg.rewards:
-            raise UserInputError(
-                "commands.curriculum needs the reward term 'track_lin_vel_xy' to judge tracking"
-            )
         self.episode_log = EpisodeLog(
             [f"Episode_Reward/{name}" for name in self.rewards.names]
             + [f"Episode_Termination/{name}" for name in self.terminations.names],
@@ -191,7 +186,8 @@ class LocomotionEnv:
         count = ended.sum()
         self.episode_log.add(torch.cat([rewards, terminations.float()]), count)
         if self.cfg.commands.curriculum.enabled:
-            tracking = rewards[self.rewards.names.index("track_lin_vel_xy")] / count.clamp(min=1)
+            judge = self.rewards.names.index(self.cfg.commands.curriculum.reward)
+            tracking = rewards[judge] / count.clamp(min=1)
             self._command_curriculum(tracking, count > 0)
         if self.terrain_curriculum is not None:
             self._terrain_curriculum(mask, ended)
@@ -218,6 +214,8 @@ class LocomotionEnv:
         self.origins.copy_(torch.where(mask[:, None], curriculum.origins(), self.origins))
 
     def _command_curriculum(self, tracking_per_s: torch.Tensor, any_ended: torch.Tensor) -> None:
-        """Widen the vx range once closed episodes earn `threshold` of the tracking reward's maximum."""
-        best = self.cfg.rewards["track_lin_vel_xy"].weight  # per second, when tracking is perfect
-        self.commands.widen(any_ended & (tracking_per_s > self.cfg.commands.curriculum.threshold * best))
+        """Widen the vx range once closed episodes earn `threshold` of the maximum of the reward term
+        that `commands.curriculum.reward` names."""
+        curriculum = self.cfg.commands.curriculum
+        best = self.cfg.rewards[curriculum.reward].weight  # per second, when tracking is perfect
+        self.commands.widen(any_ended & (tracking_per_s > curriculum.threshold * best))
