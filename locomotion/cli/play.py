@@ -10,12 +10,13 @@ from locomotion.cli.common import (
     TARGET_HELP,
     add_eager_option,
     add_env_options,
+    add_server_options,
     check_output_file,
     device_and_envs,
     formatter,
     positive,
 )
-from locomotion.cli.replay import add_server_options, add_video_options, prepare_video, render_video
+from locomotion.cli.replay import add_video_options, prepare_video, render_video
 from locomotion.errors import UserInputError
 
 
@@ -64,7 +65,7 @@ def run(args: argparse.Namespace) -> None:
             f"--policy {args.policy} runs no checkpoint; give the task or the run directory of {args.task}"
         )
     from locomotion.cli.runs import task_and_checkpoint, task_of
-    from locomotion.evaluate import play
+    from locomotion.play import play
 
     if args.policy:
         task, source = task_of(args.task), args.policy

@@ -12,7 +12,7 @@ import torch
 
 from locomotion.errors import UserInputError
 from locomotion.files import write_atomic
-from locomotion.typed import to_dict
+from locomotion.checked_dataclasses import to_dict
 
 if TYPE_CHECKING:
     from locomotion.env.env import LocomotionEnv
