@@ -194,6 +194,11 @@ def read_spec(text: str, where: str = "policy.json") -> PolicySpec:
         raw = json.loads(text)
     except json.JSONDecodeError as e:
         raise DeployError(f"{where} is not JSON: {e}") from None
+    return spec_from_dict(raw, where)
+
+
+def spec_from_dict(raw: Any, where: str) -> PolicySpec:
+    """Check a policy.json's decoded JSON (a checkpoint holds the same); DeployError naming the field."""
     if not isinstance(raw, dict):
         raise DeployError(f"{where}: expected a JSON object, got {type(raw).__name__}")
     version = raw.get("schema_version")

@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import onnx
@@ -22,8 +21,8 @@ from tensordict import TensorDict
 from locomotion.deploy import PolicySpec, spec_json
 from locomotion.errors import UserInputError
 from locomotion.policy import build_actor
-from locomotion.policy_spec import ONNX_FILE, checkpoint_spec
-from locomotion.train.checkpoint import load_checkpoint
+from locomotion.policy_spec import ONNX_FILE
+from locomotion.train.checkpoint import CheckpointMeta, load_checkpoint
 
 EXPORTED = (ONNX_FILE, "policy.json", "policy.pt2")  # the files `export` writes
 METADATA_KEY = "locomotion_policy"  # the ONNX metadata entry holding policy.json
@@ -39,10 +38,11 @@ def export(checkpoint_path: Path, out_dir: Path | None = None) -> list[Path]:
             raise UserInputError(
                 f"export would overwrite its checkpoint {checkpoint_path}; give another --out"
             )
-    spec = checkpoint_spec(checkpoint["meta"])
+    meta: CheckpointMeta = checkpoint["meta"]
+    spec = meta.spec
     if "file=" in spec.robot.mjcf:
         print(f"note: robot {spec.robot.name!r}'s MJCF loads files (meshes, textures); copy them beside it")
-    actor = build_actor(checkpoint, _dummy_obs(checkpoint["meta"]), num_actions=len(spec.joints))
+    actor = build_actor(checkpoint, _dummy_obs(meta), num_actions=len(spec.joints))
     network = actor.as_onnx(verbose=False).eval()  # a plain module: obs [B, d] -> actions [B, nj]
     text = spec_json(spec)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -71,8 +71,6 @@ def _write_onnx(network: torch.nn.Module, spec: PolicySpec, text: str, path: Pat
     onnx.save(model, str(path))
 
 
-def _dummy_obs(meta: dict) -> TensorDict:
+def _dummy_obs(meta: CheckpointMeta) -> TensorDict:
     """Zero observations of the checkpoint's group sizes, to build the networks without an env."""
-    layout, history = json.loads(meta["obs_layout"]), json.loads(meta["obs_history"])
-    sizes = {group: sum(t["size"] for t in terms) * history[group] for group, terms in layout.items()}
-    return TensorDict({group: torch.zeros(1, size) for group, size in sizes.items()}, batch_size=[1])
+    return TensorDict({group: torch.zeros(1, size) for group, size in meta.obs_sizes.items()}, batch_size=[1])

@@ -3,7 +3,6 @@ the two policies without a network (`--policy zero|random`) that check a new rob
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Union, cast
@@ -12,10 +11,9 @@ import torch
 from tensordict import TensorDict
 
 from locomotion.algos import algorithm
-from locomotion.config import config_from_dict
 from locomotion.errors import UserInputError
-from locomotion.policy_spec import check_fits, checkpoint_spec, env_spec
-from locomotion.train.checkpoint import load_checkpoint
+from locomotion.policy_spec import check_fits, env_spec
+from locomotion.train.checkpoint import CheckpointMeta, load_checkpoint
 
 if TYPE_CHECKING:
     from rsl_rl.models import MLPModel
@@ -41,11 +39,9 @@ def bundled_policy(task_name: str) -> Path:
 def build_actor(checkpoint: dict[str, Any], obs: TensorDict, num_actions: int) -> PlayActor:
     """The checkpoint's actor network, with its weights and observation normalizer loaded: obs groups
     -> deterministic actions, with `as_onnx` and `as_jit` for export (its algorithm's `play_actor`)."""
-    meta = checkpoint["meta"]
-    entry = algorithm(meta["algo"], kind="policy type")
-    task = config_from_dict(json.loads(meta["config"]))
-    expected = sum(entry["size"] for entry in json.loads(meta["obs_layout"])["policy"])
-    expected *= json.loads(meta["obs_history"])["policy"]
+    meta: CheckpointMeta = checkpoint["meta"]
+    entry, task = algorithm(meta.algo, kind="policy type"), meta.task
+    expected = meta.obs_sizes["policy"]
     if obs["policy"].shape[1] != expected:
         raise UserInputError(
             f"The checkpoint's policy reads {expected} observations, this task gives {obs['policy'].shape[1]}"
@@ -75,8 +71,8 @@ def load_policy(path: Path, env: LocomotionEnv) -> Policy:
     The checkpoint's `PolicySpec` must fit the env's: the same joints, observation terms (sizes, scales,
     clips, history), action scale and policy period."""
     checkpoint = load_checkpoint(path)
-    algo = checkpoint["meta"]["algo"]
-    check_fits(checkpoint_spec(checkpoint["meta"]), env_spec(env, algo))
+    meta: CheckpointMeta = checkpoint["meta"]
+    check_fits(meta.spec, env_spec(env, meta.algo))
     actor = build_actor(checkpoint, env.obs, env.num_actions).to(env.device)
 
     def policy(observations: TensorDict) -> torch.Tensor:

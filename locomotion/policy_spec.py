@@ -5,15 +5,14 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-import json
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
 from locomotion.algos import algorithm
-from locomotion.config import TaskConfig, config_from_dict
+from locomotion.config import TaskConfig
 from locomotion.deploy import (
     COMMAND_FRAME,
     COMMAND_ORDER,
@@ -113,20 +112,10 @@ def policy_spec(task: TaskConfig, scene: Scene, sizes: Sequence[tuple[str, int]]
     )
 
 
-def checkpoint_spec(meta: Mapping[str, Any]) -> PolicySpec:
-    """The spec of a checkpoint's policy, on its robot's scene rebuilt on flat ground (a terrain task's
-    policy, too, runs sim-to-sim on the plane)."""
-    task = config_from_dict(json.loads(meta["config"]))
-    scene = build_scene(load_robot(task.robot), dt=task.sim.dt)
-    trained = (meta["joint_names"], meta["default_joint_pos"], meta["action_scale"])
-    now = (list(scene.joints.names), [float(q) for q in scene.joints.default_pos], scene.robot.action_scale)
-    if trained != now:
-        raise UserInputError(
-            f"The checkpoint's robot {task.robot!r} has changed since training: joints, default pose or "
-            f"action scale {trained} then, {now} now"
-        )
-    sizes = [(t["name"], t["size"]) for t in json.loads(meta["obs_layout"])["policy"]]
-    return policy_spec(task, scene, sizes, meta["algo"])
+def flat_ground_spec(task: TaskConfig, sizes: Sequence[tuple[str, int]], algo: str) -> PolicySpec:
+    """The spec of `task`'s policy on its robot's scene built on flat ground (a terrain task's policy,
+    too, runs sim-to-sim on the plane): what a checkpoint keeps, and export writes."""
+    return policy_spec(task, build_scene(load_robot(task.robot), dt=task.sim.dt), sizes, algo)
 
 
 def env_spec(env: LocomotionEnv, algo: str) -> PolicySpec:
@@ -142,6 +131,7 @@ def check_fits(checkpoint: PolicySpec, env: PolicySpec) -> None:
         obs = spec.observations
         return {
             "drives joints": [j.name for j in spec.joints],
+            "holds the default pose": [j.default_pos for j in spec.joints],
             "reads observations": [(t.name, t.size) for t in obs.terms],
             "scales observations by": [(t.name, t.scale, t.clip) for t in obs.terms],
             "stacks observation frames": obs.history,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import json
 import os
 import signal
 import subprocess
@@ -19,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from locomotion import deploy
-from locomotion.config import config_from_dict, for_play
+from locomotion.config import for_play
 from locomotion.env.env import LocomotionEnv
 from locomotion.policy import bundled_policy, load_policy
 from locomotion.robot import load_robot
@@ -149,7 +148,7 @@ def assert_runner_matches_env(checkpoint: Path, export_dir: Path, steps: int = 1
     """For one world and `steps` policy steps of the env (the checkpoint's task, as played), the
     runner's observation of the same state (qpos, qvel, last action, command) equals the env's, and
     its ONNX actions for it equal the torch policy's."""
-    task = config_from_dict(json.loads(load_checkpoint(checkpoint)["meta"]["config"]))
+    task = load_checkpoint(checkpoint)["meta"].task
     env = LocomotionEnv(for_play(task), 1, device="cpu")
     policy = load_policy(checkpoint, env)
     controller = deploy.load_export(export_dir)
@@ -181,8 +180,7 @@ def actions_from_weights(checkpoint: dict, obs: torch.Tensor, num_actions: int) 
     bound · tanh of its first |A| outputs.
     """
     weights = {k: v.double() for k, v in checkpoint["actor_state_dict"].items()}
-    task = config_from_dict(json.loads(checkpoint["meta"]["config"]))
-    algo = checkpoint["meta"]["algo"]
+    task, algo = checkpoint["meta"].task, checkpoint["meta"].algo
     cfg = getattr(task.algo, algo)
     x = obs.double()
     if algo == "ppo":

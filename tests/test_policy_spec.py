@@ -3,6 +3,7 @@ play and eval make of a checkpoint against the env."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 
 import mujoco
@@ -11,9 +12,7 @@ import pytest
 from locomotion.config import load_task
 from locomotion.deploy import read_spec, spec_json
 from locomotion.errors import UserInputError
-from locomotion.policy import bundled_policy
-from locomotion.policy_spec import check_fits, checkpoint_spec, policy_spec
-from locomotion.train.checkpoint import load_checkpoint
+from locomotion.policy_spec import check_fits, policy_spec
 
 GO1_SIZES = [
     ("base_lin_vel", 3),
@@ -75,13 +74,6 @@ def test_a_height_scan_keeps_its_parameters(go1_scene):
     assert spec.observations.size == 48 + 187  # 17 x 11 points
 
 
-def test_the_bundled_checkpoint_spec_matches_its_meta():
-    meta = load_checkpoint(bundled_policy("go1-flat"))["meta"]
-    spec = checkpoint_spec(meta)
-    assert [j.name for j in spec.joints] == meta["joint_names"]
-    assert spec.task == "go1-flat" and spec.algo == "ppo"
-
-
 @pytest.mark.parametrize(
     ("override", "message"),
     [
@@ -103,3 +95,13 @@ def test_a_checkpoint_for_other_joints_does_not_fit(go1_scene, g1_scene):
     g1 = policy_spec(load_task("g1-flat"), g1_scene, GO1_SIZES, "ppo")  # 12 leg joints too
     with pytest.raises(UserInputError, match=r"The checkpoint's policy \(go1-flat\) drives joints"):
         check_fits(go1, g1)
+
+
+def test_a_checkpoint_whose_robot_stands_otherwise_does_not_fit(go1_scene):
+    trained = policy_spec(load_task("go1-flat"), go1_scene, GO1_SIZES, "ppo")
+    joints = (dataclasses.replace(trained.joints[0], default_pos=0.5), *trained.joints[1:])
+    with pytest.raises(
+        UserInputError,
+        match=r"holds the default pose \[0\.0, 0\.8, -1\.5\]\.\.\., this task \(go1-flat\) \[0\.5, 0\.8",
+    ):
+        check_fits(trained, dataclasses.replace(trained, joints=joints))

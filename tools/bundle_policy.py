@@ -21,10 +21,9 @@ def main() -> None:
     parser.add_argument("task")
     args = parser.parse_args()
     checkpoint = load_checkpoint(args.checkpoint)
-    if checkpoint["meta"]["task"] != args.task:
-        raise SystemExit(
-            f"{args.checkpoint} was trained on {checkpoint['meta']['task']!r}, not {args.task!r}"
-        )
+    trained_on = checkpoint["meta"].task.name
+    if trained_on != args.task:
+        raise SystemExit(f"{args.checkpoint} was trained on {trained_on!r}, not {args.task!r}")
     slim = {key: checkpoint[key] for key in ("actor_state_dict", "iter", "meta")}
     save_atomic(slim, POLICIES / f"{args.task}.pt")
     print(f"wrote {POLICIES / f'{args.task}.pt'}")

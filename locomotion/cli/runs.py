@@ -12,10 +12,10 @@ user's own needs no task file again:
 
 from __future__ import annotations
 
-import json
 import shlex
 from pathlib import Path
 
+from locomotion.checked_dataclasses import to_dict
 from locomotion.config import TaskConfig, bundled_tasks, config_from_dict, load_task, read_config
 from locomotion.errors import UserInputError, unknown_name
 from locomotion.policy import bundled_policy
@@ -36,7 +36,7 @@ def task_and_checkpoint(
         meta = load_checkpoint(path)["meta"]
         if (path.parent / CONFIG).is_file():
             return read_config(path.parent / CONFIG, overrides), path
-        return config_from_dict(json.loads(meta["config"]), overrides), path  # a checkpoint on its own
+        return config_from_dict(to_dict(meta.task), overrides), path  # a checkpoint on its own
     task = task_of(target, overrides)
     if path.is_dir():
         chosen = checkpoint or latest_checkpoint(path)

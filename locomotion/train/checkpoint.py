@@ -5,24 +5,31 @@ from __future__ import annotations
 import json
 import re
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch
 
+from locomotion.checked_dataclasses import to_dict
+from locomotion.config import TaskConfig, config_from_dict
+from locomotion.deploy import DeployError, PolicySpec, spec_from_dict, spec_json
 from locomotion.errors import UserInputError
 from locomotion.files import write_atomic
-from locomotion.checked_dataclasses import to_dict
+from locomotion.policy_spec import flat_ground_spec
 
 if TYPE_CHECKING:
     from locomotion.env.env import LocomotionEnv
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2  # 1: the task and observation layout as JSON text, and no policy spec
 _NAME = re.compile(r"model_(\d+)\.pt")
 
 
 def save_atomic(obj: dict[str, Any], path: Path) -> None:
-    """torch.save to a temporary file in the same folder, then rename: a kill leaves old or new."""
+    """torch.save to a temporary file in the same folder, then rename: a kill leaves old or new. A
+    `CheckpointMeta` under "meta" (as `load_checkpoint` gives it) is saved as its plain data."""
+    if isinstance(obj.get("meta"), CheckpointMeta):
+        obj = obj | {"meta": obj["meta"].to_dict()}
     write_atomic(path, lambda f: torch.save(obj, f))
 
 
@@ -33,7 +40,8 @@ def remove_partial_saves(run_dir: Path) -> None:
 
 
 def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, Any]:
-    """Load a checkpoint safely; a missing, corrupt or foreign file is one clear error."""
+    """Load a checkpoint safely, its "meta" a checked `CheckpointMeta`; a missing, corrupt or foreign
+    file is one clear error."""
     path = Path(path)
     if path.is_dir():
         raise UserInputError(f"{path} is a directory; give a checkpoint file (model_<iteration>.pt)")
@@ -50,6 +58,7 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, An
         ) from None
     if not isinstance(checkpoint, dict) or "actor_state_dict" not in checkpoint or "meta" not in checkpoint:
         raise UserInputError(f"{path} is not a locomotion checkpoint (no actor_state_dict or meta)")
+    checkpoint["meta"] = CheckpointMeta.from_dict(checkpoint["meta"], str(path))
     return checkpoint
 
 
@@ -93,22 +102,70 @@ def newest_readable_checkpoint(
     raise UserInputError(f"No readable checkpoint in {run_dir}: {'; '.join(skipped)}")
 
 
-def checkpoint_meta(env: LocomotionEnv, algo: str) -> dict[str, Any]:
-    """What play, eval and export need to rebuild and describe the policy, without the training code."""
-    layout = {
-        group: [{"name": s.name, "size": s.size, "scale": s.scale} for s in slices]
-        for group, slices in env.observations.layout.items()
-    }
-    scene = env.sim.scene
-    return {
-        "format": CHECKPOINT_FORMAT,
-        "algo": algo,
-        "task": env.cfg.name,
-        "config": json.dumps(to_dict(env.cfg)),
-        "obs_layout": json.dumps(layout),
-        "obs_history": json.dumps({g: c.history for g, c in env.cfg.observations.items()}),
-        "joint_names": list(scene.joints.names),
-        "default_joint_pos": [float(q) for q in scene.joints.default_pos],
-        "action_scale": float(scene.robot.action_scale),
-        "policy_dt": float(env.step_dt),
-    }
+@dataclass(frozen=True)
+class CheckpointMeta:
+    """What play, eval and export read of a checkpoint, without the training code: the resolved task it
+    trained on, each observation group's input width, and the deployable spec of its policy (what
+    `export` writes as policy.json, and what play and eval check an env against). A checkpoint holds
+    it as plain data (`to_dict`); `load_checkpoint` reads it back with `from_dict`, which checks it."""
+
+    task: TaskConfig
+    obs_sizes: dict[str, int]  # group -> the width of its input, history frames included
+    spec: PolicySpec
+
+    @property
+    def algo(self) -> str:
+        return self.spec.algo
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "task": to_dict(self.task),
+            "obs_sizes": dict(self.obs_sizes),
+            "spec": json.loads(spec_json(self.spec)),
+        }
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any], where: str) -> CheckpointMeta:
+        """The meta a checkpoint holds, checked; one UserInputError naming `where` if it is not one."""
+        found = raw.get("format")
+        try:
+            if found == 1:
+                return _from_format_1(raw)
+            if found != CHECKPOINT_FORMAT:
+                raise UserInputError(
+                    f"{where} is a checkpoint of format {found!r}; this locomotion reads "
+                    f"{CHECKPOINT_FORMAT} and 1"
+                )
+            sizes = raw["obs_sizes"]
+            if not isinstance(sizes, dict) or not all(isinstance(v, int) for v in sizes.values()):
+                raise TypeError(f"obs_sizes: expected group widths, got {sizes!r}")
+            return cls(config_from_dict(raw["task"]), sizes, spec_from_dict(raw["spec"], where))
+        except (KeyError, TypeError, DeployError) as e:
+            raise UserInputError(f"{where} holds no readable locomotion meta: {e}") from None
+
+
+def _from_format_1(raw: dict[str, Any]) -> CheckpointMeta:
+    """Format 1 kept the task and the observation layout as JSON text and no spec: the spec is made
+    from the robot's files as they are now, which must still have the joints, default pose and
+    action scale that it trained with."""
+    task = config_from_dict(json.loads(raw["config"]))
+    layout, history = json.loads(raw["obs_layout"]), json.loads(raw["obs_history"])
+    sizes = {group: history[group] * sum(t["size"] for t in terms) for group, terms in layout.items()}
+    policy_terms = [(t["name"], t["size"]) for t in layout["policy"]]
+    spec = flat_ground_spec(task, policy_terms, raw["algo"])
+    trained = (raw["joint_names"], raw["default_joint_pos"], raw["action_scale"])
+    now = ([j.name for j in spec.joints], [j.default_pos for j in spec.joints], spec.actions.scale)
+    if trained != now:
+        raise UserInputError(
+            f"The checkpoint's robot {task.robot!r} has changed since training: joints, default pose or "
+            f"action scale {trained} then, {now} now"
+        )
+    return CheckpointMeta(task, sizes, spec)
+
+
+def checkpoint_meta(env: LocomotionEnv, algo: str) -> CheckpointMeta:
+    """The meta of `env`'s policy trained with `algo`."""
+    terms = [(s.name, s.size) for s in env.observations.layout["policy"]]
+    sizes = {group: int(env.obs[group].shape[1]) for group in env.cfg.observations}
+    return CheckpointMeta(env.cfg, sizes, flat_ground_spec(env.cfg, terms, algo))

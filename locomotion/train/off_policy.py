@@ -25,7 +25,7 @@ from locomotion.distributed import any_rank, broadcast_modules, init_process_gro
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.sim.capture import CapturedStep
-from locomotion.train.checkpoint import save_atomic
+from locomotion.train.checkpoint import CheckpointMeta, save_atomic
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import EpisodeReturns, RunWriter, device_clock
 
@@ -68,7 +68,7 @@ class OffPolicyRunner:
         algo: str,
         run_dir: Path,
         deadline: float | None,
-        meta: dict[str, Any],
+        meta: CheckpointMeta,
         graph: bool = True,
         interrupt: Interrupt | None = None,
     ):
@@ -115,9 +115,9 @@ class OffPolicyRunner:
     def restore(self, checkpoint: dict[str, Any], path: Path) -> None:
         """Continue after the checkpoint's iteration with its networks, targets, optimizers,
         temperature and normalizers."""
-        if checkpoint["meta"].get("algo") != self.name:
+        if checkpoint["meta"].algo != self.name:
             raise UserInputError(
-                f"{path} holds a {checkpoint['meta'].get('algo')!r} policy, not {self.name.upper()}"
+                f"{path} holds a {checkpoint['meta'].algo!r} policy, not {self.name.upper()}"
             )
         try:
             self.algo.load_state_dict(checkpoint)

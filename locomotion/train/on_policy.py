@@ -146,8 +146,8 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
 
     def restore(self, checkpoint: dict[str, Any], path: Path) -> None:
         """Continue after the checkpoint's iteration with its weights, optimizer and normalizers."""
-        if checkpoint["meta"].get("algo") != "ppo":
-            raise UserInputError(f"{path} holds a {checkpoint['meta'].get('algo')!r} policy, not PPO")
+        if checkpoint["meta"].algo != "ppo":
+            raise UserInputError(f"{path} holds a {checkpoint['meta'].algo!r} policy, not PPO")
         try:
             self.alg.load(checkpoint, None, strict=True)
         except (RuntimeError, KeyError, ValueError) as e:

@@ -34,7 +34,7 @@ def test_train_writes_checkpoints_logs_and_config(trained_run):
         "Perf/nan_resets",
     } <= tags
     checkpoint = load_checkpoint(trained_run / "model_1.pt")
-    assert checkpoint["iter"] == 1 and checkpoint["meta"]["algo"] == "ppo"
+    assert checkpoint["iter"] == 1 and checkpoint["meta"].algo == "ppo"
     assert {"actor_state_dict", "critic_state_dict", "optimizer_state_dict"} <= set(checkpoint)
 
 
@@ -112,7 +112,7 @@ def test_export_onnx_matches_the_torch_policy(trained_run, tmp_path):
 
     checkpoint = load_checkpoint(trained_run / "model_1.pt")
     obs = torch.randn(5, spec.observations.size)
-    critic_dim = sum(t["size"] for t in json.loads(checkpoint["meta"]["obs_layout"])["critic"])
+    critic_dim = checkpoint["meta"].obs_sizes["critic"]
     groups = TensorDict({"policy": obs, "critic": torch.zeros(5, critic_dim)}, batch_size=[5])
     expected = actions_from_weights(checkpoint, obs, num_actions=12)
     with torch.no_grad():  # and the loader that play and export share agrees

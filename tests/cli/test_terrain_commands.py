@@ -15,7 +15,7 @@ from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 from locomotion.paths import data_dir
-from locomotion.train.checkpoint import load_checkpoint
+from locomotion.train.checkpoint import load_checkpoint, save_atomic
 from tests.conftest import run_cli
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -163,7 +163,7 @@ def resume_doctored(tiny_run, tmp_path, doctor):
     shutil.copytree(tiny_run, run_dir)
     checkpoint = load_checkpoint(run_dir / "model_0.pt")
     doctor(checkpoint)
-    torch.save(checkpoint, run_dir / "model_0.pt")
+    save_atomic(checkpoint, run_dir / "model_0.pt")
     result = run_cli("train", "--resume", run_dir, "--iterations", "1", "--device", "cpu")
     assert result.returncode == 0, result.stderr
     return result, run_dir, checkpoint

@@ -74,7 +74,7 @@ def test_train_writes_checkpoints_logs_and_its_algorithm(offpolicy_run):
     expected = {"Loss/critic", "Loss/actor", "Perf/steps_per_s", "Perf/updates_per_s", "Perf/nan_resets"}
     assert expected | ({"Loss/temperature", "Policy/alpha"} if algo == "sac" else set()) <= tags
     checkpoint = load_checkpoint(run_dir / "model_1.pt")
-    assert checkpoint["iter"] == 1 and checkpoint["meta"]["algo"] == algo
+    assert checkpoint["iter"] == 1 and checkpoint["meta"].algo == algo
     assert checkpoint["updates"] == 2 * UPDATES_PER_ITERATION
     parts = {"actor", "critic", "critic_target", "actor_optimizer", "critic_optimizer"}
     parts |= {"temperature", "temperature_optimizer"} if algo == "sac" else {"actor_target"}
@@ -142,8 +142,7 @@ def test_export_matches_the_torch_policy(offpolicy_run, tmp_path):
     spec = read_spec(metadata["locomotion_policy"])
     assert spec.algo == algo and spec.actions.bound == 2.0 and spec.observations.normalizer == "in_graph"
     checkpoint = load_checkpoint(run_dir / "model_1.pt")
-    layout = json.loads(checkpoint["meta"]["obs_layout"])
-    sizes = {group: sum(t["size"] for t in terms) for group, terms in layout.items()}
+    sizes = checkpoint["meta"].obs_sizes
     obs = torch.randn(5, sizes["policy"]) * 3
     groups = TensorDict({"policy": obs, "critic": torch.zeros(5, sizes["critic"])}, batch_size=[5])
     expected = actions_from_weights(checkpoint, obs, num_actions=12)
@@ -208,7 +207,7 @@ def test_a_non_finite_loss_stops_the_run_before_it_saves(td3_env, tmp_path):
 def test_ddpg_trains_one_critic_and_its_checkpoint_plays(tmp_path):
     request = TrainRequest(load_task("go1-flat", small("ddpg")), tmp_path, 8, "cpu", 0, 1, None, algo="ddpg")
     checkpoint = load_checkpoint(train(request))
-    assert checkpoint["meta"]["algo"] == "ddpg" and checkpoint["updates"] == UPDATES_PER_ITERATION
+    assert checkpoint["meta"].algo == "ddpg" and checkpoint["updates"] == UPDATES_PER_ITERATION
     assert not any(key.startswith("q.1.") for key in checkpoint["critic_state_dict"])  # one critic
     env = LocomotionEnv(load_task("go1-flat"), 2, device="cpu")
     actions = build_actor(checkpoint, env.obs, env.num_actions)(env.obs)

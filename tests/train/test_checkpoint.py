@@ -1,0 +1,73 @@
+"""A checkpoint's meta (`CheckpointMeta`): written as plain data, read back checked, and format 1
+(before the spec was kept) upgraded on read."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from locomotion.deploy import read_spec
+from locomotion.errors import UserInputError
+from locomotion.export import export
+from locomotion.policy import bundled_policy
+from locomotion.train.checkpoint import CHECKPOINT_FORMAT, CheckpointMeta, load_checkpoint, save_atomic
+
+
+def raw_checkpoint(path) -> dict:
+    return torch.load(path, weights_only=True)
+
+
+def test_the_meta_reads_back_as_written_and_holds_the_exported_spec(trained_run, tmp_path):
+    raw = raw_checkpoint(trained_run / "model_1.pt")
+    assert raw["meta"]["format"] == CHECKPOINT_FORMAT == 2
+    meta = load_checkpoint(trained_run / "model_1.pt")["meta"]
+    assert CheckpointMeta.from_dict(meta.to_dict(), "again") == meta
+    assert meta.task.name == "go1-flat" and meta.algo == "ppo"
+    assert meta.obs_sizes["policy"] == meta.spec.observations.size == 48
+    assert meta.obs_sizes["critic"] > 48  # the privileged group too, to build a critic without an env
+    export(trained_run / "model_1.pt", tmp_path)
+    assert read_spec((tmp_path / "policy.json").read_text()) == meta.spec  # export writes what it holds
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda meta: meta | {"format": 3}, "is a checkpoint of format 3; this locomotion reads 2 and 1"),
+        (
+            lambda meta: {k: v for k, v in meta.items() if k != "spec"},
+            "holds no readable locomotion meta: 'spec'",
+        ),
+        (lambda meta: meta | {"obs_sizes": {"policy": "48"}}, "holds no readable locomotion meta: obs_sizes"),
+        (
+            lambda meta: meta | {"spec": meta["spec"] | {"algo": 7}},
+            "holds no readable locomotion meta: .*algo: expected a string, got 7",
+        ),
+    ],
+)
+def test_a_meta_of_another_format_or_broken_is_one_clear_error(trained_run, tmp_path, change, message):
+    checkpoint = raw_checkpoint(trained_run / "model_1.pt")
+    path = tmp_path / "model_1.pt"
+    save_atomic(checkpoint | {"meta": change(checkpoint["meta"])}, path)
+    with pytest.raises(UserInputError, match=f"{path}.*{message}"):
+        load_checkpoint(path)
+
+
+def test_a_format_1_checkpoint_reads_with_its_spec_made_from_its_robot():
+    path = bundled_policy("go1-flat")
+    raw = raw_checkpoint(path)["meta"]
+    assert raw["format"] == 1
+    meta = load_checkpoint(path)["meta"]
+    assert [j.name for j in meta.spec.joints] == raw["joint_names"]
+    assert [j.default_pos for j in meta.spec.joints] == raw["default_joint_pos"]
+    assert meta.spec.task == meta.task.name == "go1-flat" and meta.algo == "ppo"
+    assert meta.obs_sizes["policy"] == 48 and set(meta.obs_sizes) == set(meta.task.observations)
+    assert CheckpointMeta.from_dict(meta.to_dict(), "upgraded") == meta  # and saves as format 2
+
+
+def test_a_format_1_checkpoint_whose_robot_changed_is_refused(tmp_path):
+    checkpoint = raw_checkpoint(bundled_policy("go1-flat"))
+    meta = checkpoint["meta"] | {"default_joint_pos": [0.5, *checkpoint["meta"]["default_joint_pos"][1:]]}
+    path = tmp_path / "model_0.pt"
+    save_atomic(checkpoint | {"meta": meta}, path)
+    with pytest.raises(UserInputError, match="The checkpoint's robot 'go1' has changed since training"):
+        load_checkpoint(path)
