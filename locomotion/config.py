@@ -347,6 +347,7 @@ def apply_override(raw: dict[str, Any], item: str) -> None:
     """Set `a.b.c=value` in the raw task dict. The value is read as TOML (`0.5`, `true`, `[1, 2]`),
     else taken as a bare string. Unknown keys and wrong types are caught when the config is built."""
     key, sep, text = item.partition("=")
+    key, text = key.strip(), text.strip()  # `--set "a.b = 1"` is `a.b=1`
     if not sep or not key:
         raise UserInputError(f"--set expects key=value, got {item!r}")
     try:

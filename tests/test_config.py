@@ -49,6 +49,11 @@ def test_wrong_type_names_key_and_value():
         load_task("go1-flat", ("commands.lin_vel_x=[1.0]",))
 
 
+def test_spaces_around_an_overrides_equals_sign_are_not_part_of_its_key_or_value():
+    task = load_task("go1-flat", ("rewards.feet_air_time.weight = 0.5", "robot = go1"))
+    assert task.rewards["feet_air_time"].weight == 0.5 and task.robot == "go1"
+
+
 def test_malformed_override():
     with pytest.raises(UserInputError, match="--set expects key=value, got 'rewards'"):
         load_task("go1-flat", ("rewards",))
