@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import re
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -60,6 +61,20 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict[str, An
         raise UserInputError(f"{path} is not a locomotion checkpoint (no actor_state_dict or meta)")
     checkpoint["meta"] = CheckpointMeta.from_dict(checkpoint["meta"], str(path))
     return checkpoint
+
+
+def restore_state(
+    checkpoint: dict[str, Any], path: Path, algo: str, load: Callable[[dict[str, Any]], object]
+) -> int:
+    """Load a checkpoint of `algo` (read from `path`) through `load`; the iteration to go on at."""
+    if checkpoint["meta"].algo != algo:
+        raise UserInputError(f"{path} holds a {checkpoint['meta'].algo!r} policy, not {algo.upper()}")
+    try:
+        load(checkpoint)
+    except (RuntimeError, KeyError, ValueError) as e:  # missing, unexpected or misshapen state
+        first_line = str(e).strip().splitlines()[0]
+        raise UserInputError(f"Checkpoint {path} does not fit this task: {first_line}") from None
+    return int(checkpoint["iter"]) + 1
 
 
 def _is_exported(path: Path) -> bool:

@@ -23,9 +23,9 @@ from locomotion.algos.replay_buffer import ReplayBuffer
 from locomotion.config import OffPolicyConfig
 from locomotion.distributed import any_rank, broadcast_modules, init_process_group, ranks
 from locomotion.env.env import LocomotionEnv
-from locomotion.errors import LearnerDiverged, UserInputError
+from locomotion.errors import LearnerDiverged
 from locomotion.sim.capture import CapturedStep
-from locomotion.train.checkpoint import CheckpointMeta, save_atomic
+from locomotion.train.checkpoint import CheckpointMeta, restore_state, save_atomic
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import EpisodeReturns, RunWriter, device_clock
 
@@ -115,16 +115,9 @@ class OffPolicyRunner:
     def restore(self, checkpoint: dict[str, Any], path: Path) -> None:
         """Continue after the checkpoint's iteration with its networks, targets, optimizers,
         temperature and normalizers."""
-        if checkpoint["meta"].algo != self.name:
-            raise UserInputError(
-                f"{path} holds a {checkpoint['meta'].algo!r} policy, not {self.name.upper()}"
-            )
-        try:
-            self.algo.load_state_dict(checkpoint)
-        except (RuntimeError, KeyError, ValueError) as e:
-            first_line = str(e).strip().splitlines()[0]
-            raise UserInputError(f"Checkpoint {path} does not fit this task: {first_line}") from None
-        self.current_learning_iteration = checkpoint["iter"] + 1
+        self.current_learning_iteration = restore_state(
+            checkpoint, path, self.name, self.algo.load_state_dict
+        )
 
     def purge_logs_from(self, iteration: int) -> None:
         """A resumed run's TensorBoard hides the events a killed run logged at `iteration` and after."""

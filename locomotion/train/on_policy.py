@@ -4,6 +4,7 @@ progress logger, and a rollout whose policy steps replay from CUDA graphs."""
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 from pathlib import Path
 from typing import Any
@@ -14,9 +15,8 @@ import torch
 import locomotion
 from locomotion.algos.ppo import rsl_rl_cfg
 from locomotion.distributed import init_process_group, ranks
-from locomotion.errors import UserInputError
 from locomotion.sim.capture import CapturedStep
-from locomotion.train.checkpoint import checkpoint_meta, save_atomic
+from locomotion.train.checkpoint import checkpoint_meta, restore_state, save_atomic
 from locomotion.train.interrupt import Interrupt
 from locomotion.train.logger import EpisodeReturns, ProgressLogger, device_clock
 from locomotion.train.vecenv import RslRlVecEnv
@@ -31,6 +31,7 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
     """
 
     current_learning_iteration: int
+    name = "ppo"  # the registry's algorithm this loop drives (rsl_rl's PPO, `algos/ppo.py`)
 
     def __init__(
         self,
@@ -44,7 +45,7 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
     ):
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks in full
             super().__init__(env, rsl_rl_cfg(env.env.cfg), log_dir=str(run_dir), device=device)
-        self.meta = checkpoint_meta(env.env, "ppo")
+        self.meta = checkpoint_meta(env.env, self.name)
         self.logger = ProgressLogger(
             log_dir=str(run_dir),
             cfg=self.cfg,
@@ -146,14 +147,8 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
 
     def restore(self, checkpoint: dict[str, Any], path: Path) -> None:
         """Continue after the checkpoint's iteration with its weights, optimizer and normalizers."""
-        if checkpoint["meta"].algo != "ppo":
-            raise UserInputError(f"{path} holds a {checkpoint['meta'].algo!r} policy, not PPO")
-        try:
-            self.alg.load(checkpoint, None, strict=True)
-        except (RuntimeError, KeyError, ValueError) as e:
-            first_line = str(e).strip().splitlines()[0]
-            raise UserInputError(f"Checkpoint {path} does not fit this task: {first_line}") from None
-        self.current_learning_iteration = checkpoint["iter"] + 1
+        load = functools.partial(self.alg.load, load_cfg=None, strict=True)
+        self.current_learning_iteration = restore_state(checkpoint, path, self.name, load)
 
     def purge_logs_from(self, iteration: int) -> None:
         """A resumed run's TensorBoard hides the events a killed run logged at `iteration` and after."""

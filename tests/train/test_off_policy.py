@@ -222,7 +222,7 @@ def test_an_unknown_algorithm_is_named(td3_env, tmp_path):
 def test_a_checkpoint_of_another_algorithm_does_not_resume(td3_env, tmp_path):
     runner = OffPolicyRunner(td3_env, "td3", tmp_path, None, checkpoint_meta(td3_env, "td3"))
     with pytest.raises(UserInputError, match="holds a 'sac' policy, not TD3"):
-        runner.restore({"meta": {"algo": "sac"}, "iter": 0}, tmp_path / "model_0.pt")
+        runner.restore({"meta": checkpoint_meta(td3_env, "sac"), "iter": 0}, tmp_path / "model_0.pt")
 
 
 def test_bad_values_are_named_when_the_task_is_built():
