@@ -1,0 +1,171 @@
+"""PPO (`locomotion/algos/ppo.py`): the rsl_rl configuration a task's settings become, the rollout
+buffer written at a device-held step, and the update that keeps its buffers where a graph reads them."""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+
+import pytest
+import torch
+from rsl_rl.storage import RolloutStorage
+from tensordict import TensorDict
+
+from locomotion.algos.ppo import PPO, RolloutBuffer, obs_groups, rsl_rl_cfg
+from locomotion.config import load_task
+from locomotion.errors import UserInputError
+
+NUM_ENVS, NUM_STEPS, NUM_ACTIONS = 3, 4, 2
+# every PPO setting away from its default, so that a setting carried to the wrong key shows
+SETTINGS = {
+    "num_steps_per_env": NUM_STEPS,
+    "save_interval": 7,
+    "actor_hidden_dims": [16, 8],
+    "critic_hidden_dims": [12],
+    "activation": "tanh",
+    "init_noise_std": 0.3,
+    "obs_normalization": True,
+    "learning_rate": 2e-4,
+    "num_learning_epochs": 2,
+    "num_mini_batches": 3,
+    "clip_param": 0.1,
+    "gamma": 0.97,
+    "lam": 0.9,
+    "value_loss_coef": 0.5,
+    "entropy_coef": 0.002,
+    "desired_kl": 0.02,
+    "max_grad_norm": 0.7,
+    "schedule": "fixed",
+    "compile": True,
+}
+
+
+def task(**changes):
+    settings = SETTINGS | changes
+    return load_task("go1-flat", tuple(f"algo.ppo.{key}={value}".lower() for key, value in settings.items()))
+
+
+def test_every_setting_reaches_its_rsl_rl_key():
+    assert rsl_rl_cfg(task()) == {
+        "num_steps_per_env": NUM_STEPS,
+        "save_interval": 7,
+        "torch_compile_mode": "default",
+        "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
+        "logger": {"class_name": "locomotion.train.logger:RunWriter"},
+        "algorithm": {
+            "class_name": "locomotion.algos.ppo:PPO",
+            "num_learning_epochs": 2,
+            "num_mini_batches": 3,
+            "clip_param": 0.1,
+            "gamma": 0.97,
+            "lam": 0.9,
+            "value_loss_coef": 0.5,
+            "entropy_coef": 0.002,
+            "learning_rate": 2e-4,
+            "max_grad_norm": 0.7,
+            "schedule": "fixed",
+            "desired_kl": 0.02,
+        },
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": [16, 8],
+            "activation": "tanh",
+            "obs_normalization": True,
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.3},
+        },
+        "critic": {
+            "class_name": "MLPModel",
+            "hidden_dims": [12],
+            "activation": "tanh",
+            "obs_normalization": True,
+        },
+    }
+    assert rsl_rl_cfg(task(compile=False))["torch_compile_mode"] is None
+
+
+def test_the_critic_reads_the_privileged_group_when_the_task_has_one():
+    assert obs_groups(load_task("go1-flat")) == {"actor": ["policy"], "critic": ["critic"]}
+    with_critic = load_task("go1-flat")
+    without = dataclasses.replace(with_critic, observations={"policy": with_critic.observations["policy"]})
+    assert obs_groups(without) == {"actor": ["policy"], "critic": ["policy"]}
+
+
+def test_more_mini_batches_than_transitions_are_refused():
+    settings = task(num_mini_batches=NUM_ENVS * NUM_STEPS).algo.ppo
+    PPO.check(settings, NUM_ENVS)
+    with pytest.raises(
+        UserInputError, match=r"num_mini_batches must be <= num_envs × num_steps_per_env = 12, got 13"
+    ):
+        PPO.check(task(num_mini_batches=13).algo.ppo, NUM_ENVS)
+
+
+def observations() -> TensorDict:
+    return TensorDict(
+        {"policy": torch.randn(NUM_ENVS, 5), "critic": torch.randn(NUM_ENVS, 7)}, batch_size=[NUM_ENVS]
+    )
+
+
+def transition() -> RolloutStorage.Transition:
+    step = RolloutStorage.Transition()
+    step.observations = observations()
+    step.actions = torch.randn(NUM_ENVS, NUM_ACTIONS)
+    step.rewards = torch.randn(NUM_ENVS)
+    step.dones = torch.rand(NUM_ENVS) < 0.5
+    step.values = torch.randn(NUM_ENVS, 1)
+    step.actions_log_prob = torch.randn(NUM_ENVS)
+    step.distribution_params = (torch.randn(NUM_ENVS, NUM_ACTIONS), torch.rand(NUM_ENVS, NUM_ACTIONS))
+    return step
+
+
+def test_the_rollout_buffer_stores_what_rsl_rls_storage_stores_and_starts_over_when_cleared():
+    torch.manual_seed(0)
+    plain = RolloutStorage("rl", NUM_ENVS, NUM_STEPS, observations(), [NUM_ACTIONS])
+    buffer = RolloutBuffer(RolloutStorage("rl", NUM_ENVS, NUM_STEPS, observations(), [NUM_ACTIONS]))
+    steps = [transition() for _ in range(NUM_STEPS + 1)]
+    for step in steps[:NUM_STEPS]:
+        plain.add_transition(step)
+        buffer.add_transition(step)
+    assert buffer.index.tolist() == [NUM_STEPS]
+    for name in ("rewards", "actions", "dones", "values", "actions_log_prob"):
+        torch.testing.assert_close(getattr(buffer, name), getattr(plain, name), rtol=0, atol=0, msg=name)
+    for group in ("policy", "critic"):
+        torch.testing.assert_close(buffer.observations[group], plain.observations[group], rtol=0, atol=0)
+    for ours, theirs in zip(buffer.distribution_params, plain.distribution_params, strict=True):
+        torch.testing.assert_close(ours, theirs, rtol=0, atol=0)
+
+    buffer.clear()  # the next rollout writes from its first step again
+    assert buffer.index.tolist() == [0]
+    buffer.add_transition(steps[-1])
+    torch.testing.assert_close(buffer.actions[0], steps[-1].actions, rtol=0, atol=0)
+    torch.testing.assert_close(buffer.actions[1], plain.actions[1], rtol=0, atol=0)
+
+
+def test_an_update_keeps_every_model_buffer_where_a_captured_step_reads_it():
+    torch.manual_seed(0)
+    env = types.SimpleNamespace(num_envs=NUM_ENVS, num_actions=NUM_ACTIONS)
+    cfg = rsl_rl_cfg(task(compile=False, num_mini_batches=2)) | {"multi_gpu": None}
+    algorithm = PPO.construct_algorithm(observations(), env, cfg, "cpu")
+    assert isinstance(algorithm, PPO) and isinstance(algorithm.storage, RolloutBuffer)
+    held = {
+        (id(module), name): buffer
+        for module in algorithm._buffer_owners()
+        for name, buffer in module._buffers.items()
+        if buffer is not None
+    }
+    before = {key: buffer.clone() for key, buffer in held.items()}
+    with torch.inference_mode():
+        for _ in range(NUM_STEPS):
+            obs = observations()
+            algorithm.act(obs)
+            algorithm.process_env_step(obs, torch.randn(NUM_ENVS), torch.zeros(NUM_ENVS), {})
+        algorithm.compute_returns(observations())
+    algorithm.update()
+    after = {
+        (id(module), name): buffer
+        for module in algorithm._buffer_owners()
+        for name, buffer in module._buffers.items()
+    }
+    assert all(after[key] is buffer for key, buffer in held.items())  # the same tensors ...
+    assert any(
+        not torch.equal(buffer, before[key]) for key, buffer in held.items()
+    )  # ... with the new values
