@@ -311,6 +311,11 @@ class TaskConfig:
                 f"commands.curriculum.reward: {reward!r} is not a reward term of this task."
                 f"{did_you_mean(reward, self.rewards)} Its reward terms are: {sorted(self.rewards)}"
             )
+        if self.commands.curriculum.enabled and self.rewards[reward].weight <= 0:  # its maximum is the weight
+            raise UserInputError(
+                f"commands.curriculum.reward: {reward!r} has weight {self.rewards[reward].weight}; the "
+                "curriculum judges tracking by a reward term of positive weight"
+            )
 
     @property
     def policy_dt(self) -> float:

@@ -434,7 +434,8 @@ class Scene:
         self._apply_control(spec, where)
 
     def _sensors(self, block: str, names: Sequence[str], where: str) -> np.ndarray:
-        """The sensordata address of each part's contact sensor `<block>/<name>` (its contact count)."""
+        """The sensordata address of each part's contact sensor `<block>/<name>` (its contact count;
+        the names `locomotion.sim.sensors.sensor_name` gives, spelled out: this runner needs only mujoco)."""
         model, addresses = self.model, []
         for name in names:
             sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"{block}/{name}")

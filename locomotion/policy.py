@@ -68,8 +68,8 @@ def policy_for(source: Path | str, env: LocomotionEnv) -> Policy:
 def load_policy(path: Path, env: LocomotionEnv) -> Policy:
     """A deterministic policy obs -> actions [N, nj] for `env` from the checkpoint at `path`.
 
-    The checkpoint's `PolicySpec` must fit the env's: the same joints, observation terms (sizes, scales,
-    clips, history), action scale and policy period."""
+    The checkpoint's `PolicySpec` must fit the env's: the same joints and default pose, observation
+    terms (sizes, scales, clips, history), action scale and policy period."""
     checkpoint = load_checkpoint(path)
     meta: CheckpointMeta = checkpoint["meta"]
     check_fits(meta.spec, env_spec(env, meta.algo))

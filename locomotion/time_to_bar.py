@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import re
 import statistics
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -19,6 +18,8 @@ from typing import Any
 
 from locomotion.config import read_config
 from locomotion.evaluate import eval_env, evaluate
+from locomotion.train.checkpoint import checkpoints as run_checkpoints
+from locomotion.train.checkpoint import iteration_of
 from locomotion.train.logger import read_metrics
 
 
@@ -78,11 +79,7 @@ def evaluated_indices(count: int, every: int, meets: Callable[[int], bool]) -> l
 def eval_curve(run_dir: Path, bar: Bar, every: int = 1, device: str | None = None) -> list[dict[str, Any]]:
     """One row per checkpoint of `evaluated_indices`, printed as it comes and written to
     RUN_DIR/eval_curve.csv in iteration order."""
-    checkpoints = sorted(
-        (int(m.group(1)), p)
-        for p in run_dir.glob("model_*.pt")
-        if (m := re.fullmatch(r"model_(\d+)\.pt", p.name))
-    )
+    checkpoints = sorted((iteration_of(p), p) for p in run_checkpoints(run_dir))
     minutes = minutes_by_iteration(run_dir)
     env = eval_env(read_config(run_dir / "config.json"), None, device)
     rows: dict[int, dict[str, Any]] = {}

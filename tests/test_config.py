@@ -88,6 +88,10 @@ def test_the_command_curriculum_follows_a_reward_term_of_the_task():
         load_task(
             "go1-flat", ("commands.curriculum.enabled=true", "commands.curriculum.reward=track_lin_vel")
         )
+    with pytest.raises(
+        UserInputError, match=r"^commands.curriculum.reward: 'action_rate' has weight -0.01; the"
+    ):
+        load_task("go1-flat", ("commands.curriculum.enabled=true", "commands.curriculum.reward=action_rate"))
 
 
 def test_play_turns_randomization_and_noise_off():

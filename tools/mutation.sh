@@ -19,7 +19,8 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 [[ -f "$module" ]] || { echo "mutation.sh: no such module: $module" >&2; exit 2; }
 case "$module" in
-  locomotion/env/* | locomotion/algos/* | locomotion/terrain/* | locomotion/sim/joint_targets.py | locomotion/train/*) ;;
+  locomotion/env/* | locomotion/algos/* | locomotion/terrain/* | locomotion/sim/joint_targets.py | locomotion/train/* \
+    | locomotion/distributed.py) ;;
   *) echo "mutation.sh: $module is outside [tool.mutmut] only_mutate in pyproject.toml" >&2; exit 2 ;;
 esac
 mutmut="${MUTMUT:-mutmut}"
@@ -32,7 +33,8 @@ if [[ -z "${TESTS:-}" ]]; then
     locomotion/sim/joint_targets.py) TESTS="tests/sim/test_joint_targets.py tests/env/test_observations.py" ;;
     locomotion/env/*) TESTS="tests/env" ;;
     locomotion/train/off_policy.py) TESTS="tests/train/test_off_policy.py tests/train/test_graph_safety.py" ;;
-    locomotion/algos/ppo.py) TESTS="tests/train" ;;
+    locomotion/distributed.py) TESTS="tests/test_distributed.py tests/algos/test_common.py" ;;
+    locomotion/algos/ppo.py) TESTS="tests/algos/test_ppo.py tests/train/test_bootstrap.py tests/train/test_graph_safety.py" ;;
     locomotion/algos/*) TESTS="tests/algos/test_common.py tests/algos/test_sac.py tests/algos/test_td3.py
       tests/algos/test_replay_buffer.py" ;;
     locomotion/terrain/*) TESTS="tests/terrain tests/env/test_env.py tests/env/test_observations.py" ;;

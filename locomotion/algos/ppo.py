@@ -33,14 +33,13 @@ def actor_cfg(ppo: PPOConfig) -> dict[str, Any]:
 
 
 def rsl_rl_cfg(task: TaskConfig) -> dict[str, Any]:
-    """The dict `OnPolicyRunner` takes. It mutates it, so build a fresh one per runner."""
+    """What rsl_rl's `PPO.construct_algorithm` reads of the dict `OnPolicyRunner` takes (the runner
+    adds its own keys). rsl_rl mutates it, so build a fresh one per runner."""
     ppo = task.algo.ppo
     return {
         "num_steps_per_env": ppo.num_steps_per_env,
-        "save_interval": ppo.save_interval,
         "torch_compile_mode": "default" if ppo.compile else None,
         "obs_groups": obs_groups(task),
-        "logger": {"class_name": "locomotion.train.logger:RunWriter"},
         "algorithm": {
             "class_name": "locomotion.algos.ppo:PPO",
             "num_learning_epochs": ppo.num_learning_epochs,

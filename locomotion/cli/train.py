@@ -47,7 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--algo",
         choices=list(ALGORITHMS),
-        help=f"default: {DEFAULT_ALGORITHM}; a resumed run keeps its own",
+        help=f"{', '.join(ALGORITHMS)} (default: {DEFAULT_ALGORITHM}; a resumed run keeps its own)",
     )
     budget = p.add_mutually_exclusive_group()
     budget.add_argument(

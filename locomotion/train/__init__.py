@@ -1,1 +1,2 @@
-"""Training: the rsl_rl adapter, checkpoints, logging, and the train loop around OnPolicyRunner."""
+"""Training loops: `train()` (runner.py), PPO's on-policy runner and the off-policy one, checkpoints,
+logging, interrupts and run directories."""

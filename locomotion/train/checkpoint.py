@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
+from locomotion.algos import ALGORITHMS
 from locomotion.checked_dataclasses import to_dict
 from locomotion.config import TaskConfig, config_from_dict
 from locomotion.deploy import DeployError, PolicySpec, spec_from_dict, spec_json
@@ -22,7 +23,9 @@ from locomotion.policy_spec import flat_ground_spec
 if TYPE_CHECKING:
     from locomotion.env.env import LocomotionEnv
 
-CHECKPOINT_FORMAT = 2  # 1: the task and observation layout as JSON text, and no policy spec
+# 1: the task and observation layout as JSON text, and no policy spec. 2 keeps a policy.json of
+# deploy.SCHEMA_VERSION 2: a new schema version is a new format here, with an upgrade from this one.
+CHECKPOINT_FORMAT = 2
 _NAME = re.compile(r"model_(\d+)\.pt")
 
 
@@ -88,8 +91,15 @@ def _is_exported(path: Path) -> bool:
 
 def checkpoints(run_dir: Path) -> list[Path]:
     """The checkpoints `model_<i>.pt` in `run_dir`, newest (highest iteration) first."""
-    found = [(int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := _NAME.fullmatch(p.name))]
-    return [p for _, p in sorted(found, reverse=True)]
+    found = [p for p in run_dir.glob("model_*.pt") if _NAME.fullmatch(p.name)]
+    return sorted(found, key=iteration_of, reverse=True)
+
+
+def iteration_of(checkpoint: Path) -> int:
+    """i of `model_<i>.pt`."""
+    match = _NAME.fullmatch(checkpoint.name)
+    assert match, f"not a checkpoint's name: {checkpoint.name}"
+    return int(match.group(1))
 
 
 def latest_checkpoint(run_dir: Path) -> Path:
@@ -146,6 +156,7 @@ class CheckpointMeta:
         found = raw.get("format")
         try:
             if found == 1:
+                _check_algo(raw["algo"], where)
                 return _from_format_1(raw)
             if found != CHECKPOINT_FORMAT:
                 raise UserInputError(
@@ -154,10 +165,19 @@ class CheckpointMeta:
                 )
             sizes = raw["obs_sizes"]
             if not isinstance(sizes, dict) or not all(isinstance(v, int) for v in sizes.values()):
-                raise TypeError(f"obs_sizes: expected group widths, got {sizes!r}")
-            return cls(config_from_dict(raw["task"]), sizes, spec_from_dict(raw["spec"], where))
-        except (KeyError, TypeError, DeployError) as e:
+                raise DeployError(f"obs_sizes: expected group widths, got {sizes!r}")
+            meta = cls(config_from_dict(raw["task"]), sizes, spec_from_dict(raw["spec"], where))
+        except (KeyError, DeployError) as e:  # a missing key; a field of the wrong type
             raise UserInputError(f"{where} holds no readable locomotion meta: {e}") from None
+        _check_algo(meta.algo, where)
+        return meta
+
+
+def _check_algo(algo: str, where: str) -> None:
+    if algo not in ALGORITHMS:
+        raise UserInputError(
+            f"Unknown policy type {algo!r} in checkpoint {where}. Valid types are: {list(ALGORITHMS)}"
+        )
 
 
 def _from_format_1(raw: dict[str, Any]) -> CheckpointMeta:

@@ -17,13 +17,13 @@ from typing import Any, cast
 
 import torch
 
-from locomotion.algos import algorithm
+from locomotion.algos import ALGORITHMS
 from locomotion.algos.common import OffPolicyAlgorithm
 from locomotion.algos.replay_buffer import ReplayBuffer
 from locomotion.config import OffPolicyConfig
 from locomotion.distributed import any_rank, broadcast_modules, init_process_group, ranks
 from locomotion.env.env import LocomotionEnv
-from locomotion.errors import LearnerDiverged
+from locomotion.errors import LearnerDiverged, unknown_name
 from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import CheckpointMeta, restore_state, save_atomic
 from locomotion.train.interrupt import Interrupt, Interrupted
@@ -56,7 +56,7 @@ class Means:
 
 
 class OffPolicyRunner:
-    """SAC, TD3 or DDPG on `env`, with what `train` uses of PPO's Runner: `restore` and `learn`.
+    """SAC, TD3 or DDPG on `env`, with what `train` uses of the on-policy runner: `restore` and `learn`.
 
     Each env step of the collection (explore, env step, store) replays from CUDA graphs, like
     PPO's; what it logs adds up on the device until the iteration ends.
@@ -72,8 +72,10 @@ class OffPolicyRunner:
         graph: bool = True,
         interrupt: Interrupt | None = None,
     ):
-        entry = algorithm(algo)
-        assert entry.loop == "off_policy", f"{algo} is not an off-policy algorithm"
+        off_policy = {name: entry for name, entry in ALGORITHMS.items() if entry.loop == "off_policy"}
+        if algo not in off_policy:
+            raise unknown_name("algorithm", algo, off_policy)
+        entry = off_policy[algo]
         self.cfg: OffPolicyConfig = entry.settings(env.cfg)
         self.env, self.name, self.run_dir, self.deadline, self.meta = env, algo, run_dir, deadline, meta
         self.interrupt = interrupt

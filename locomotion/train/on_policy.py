@@ -14,12 +14,22 @@ import torch
 
 import locomotion
 from locomotion.algos.ppo import rsl_rl_cfg
+from locomotion.config import TaskConfig
 from locomotion.distributed import init_process_group, ranks
 from locomotion.sim.capture import CapturedStep
 from locomotion.train.checkpoint import checkpoint_meta, restore_state, save_atomic
 from locomotion.train.interrupt import Interrupt
-from locomotion.train.logger import EpisodeReturns, ProgressLogger, device_clock
+from locomotion.train.logger import EpisodeReturns, ProgressLogger, RunWriter, device_clock
 from locomotion.train.vecenv import RslRlVecEnv
+
+
+def _runner_cfg(task: TaskConfig) -> dict[str, Any]:
+    """rsl_rl's runner dict: PPO's part (`rsl_rl_cfg`) and the loop's, our logger among it."""
+    loop = {
+        "save_interval": task.algo.ppo.save_interval,
+        "logger": {"class_name": f"{RunWriter.__module__}:RunWriter"},
+    }
+    return rsl_rl_cfg(task) | loop
 
 
 class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
@@ -44,7 +54,7 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
         log_git_diff: bool = False,
     ):
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks in full
-            super().__init__(env, rsl_rl_cfg(env.env.cfg), log_dir=str(run_dir), device=device)
+            super().__init__(env, _runner_cfg(env.env.cfg), log_dir=str(run_dir), device=device)
         self.meta = checkpoint_meta(env.env, self.name)
         self.logger = ProgressLogger(
             log_dir=str(run_dir),

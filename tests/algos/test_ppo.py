@@ -48,10 +48,8 @@ def task(**changes):
 def test_every_setting_reaches_its_rsl_rl_key():
     assert rsl_rl_cfg(task()) == {
         "num_steps_per_env": NUM_STEPS,
-        "save_interval": 7,
         "torch_compile_mode": "default",
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
-        "logger": {"class_name": "locomotion.train.logger:RunWriter"},
         "algorithm": {
             "class_name": "locomotion.algos.ppo:PPO",
             "num_learning_epochs": 2,

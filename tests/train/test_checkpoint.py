@@ -71,3 +71,15 @@ def test_a_format_1_checkpoint_whose_robot_changed_is_refused(tmp_path):
     save_atomic(checkpoint | {"meta": meta}, path)
     with pytest.raises(UserInputError, match="The checkpoint's robot 'go1' has changed since training"):
         load_checkpoint(path)
+
+
+def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(trained_run, tmp_path):
+    checkpoint = raw_checkpoint(trained_run / "model_1.pt")
+    meta = checkpoint["meta"] | {"spec": checkpoint["meta"]["spec"] | {"algo": "dqn"}}
+    path = tmp_path / "model_1.pt"
+    save_atomic(checkpoint | {"meta": meta}, path)
+    with pytest.raises(
+        UserInputError,
+        match=r"Unknown policy type 'dqn' in checkpoint .*model_1.pt. Valid types are: \['ppo'",
+    ):
+        load_checkpoint(path)

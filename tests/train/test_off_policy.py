@@ -19,9 +19,9 @@ from locomotion.env.env import LocomotionEnv
 from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.policy import build_actor
 from locomotion.rollout import Rollout
-from locomotion.train.checkpoint import load_checkpoint
+from locomotion.train.checkpoint import checkpoint_meta, load_checkpoint
 from locomotion.train.off_policy import Means, OffPolicyRunner
-from locomotion.train.runner import TrainRequest, checkpoint_meta, train
+from locomotion.train.runner import TrainRequest, train
 from tests.conftest import actions_from_weights, assert_runner_matches_env, run_cli
 
 # Small networks and batches for the CPU; 4 env steps and 4 updates per iteration.
