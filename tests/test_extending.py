@@ -76,7 +76,8 @@ def test_every_algorithm_has_its_settings_table_and_a_class_that_play_and_train_
     assert set(ALGORITHMS) == {f.name for f in dataclasses.fields(AlgoConfig)}
     task = load_task("go1-flat")
     for name, entry in ALGORITHMS.items():
-        assert dataclasses.is_dataclass(entry.settings(task)), name
+        assert AlgoConfig.__dataclass_fields__[name].type == entry.settings_type.__name__, name
+        assert isinstance(entry.settings(task), entry.settings_type), name
         implementation = entry.load()
         for method in ("check", "play_actor"):
             asked = inspect.signature(getattr(Implementation, method)).parameters

@@ -2,10 +2,11 @@
 DDPG for thousands of parallel envs (`sac.py`, `td3.py`; DDPG is TD3 with TD3's three changes off,
 its `[algo.ddpg]` settings).
 
-An entry names its settings table (`task.algo.<name>`), the loop of `locomotion.train` that drives it
-and the class that implements it. The class checks its settings, updates, holds the state its
-checkpoints keep, and rebuilds its actor for play and export (`Implementation`). Entries import
-nothing heavy: the class loads when a run or a policy needs it, so `--help` stays quick.
+An entry names its settings table (`task.algo.<name>`) and that table's type, the loop of
+`locomotion.train` that drives it and the class that implements it. The class checks its settings,
+updates, holds the state its checkpoints keep, and rebuilds its actor for play and export
+(`Implementation`). Entries import nothing heavy: the class loads when a run or a policy needs it,
+so `--help` stays quick.
 """
 
 from __future__ import annotations
@@ -14,13 +15,12 @@ import importlib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, Protocol, cast
 
+from locomotion.config import PPOConfig, SACConfig, TaskConfig, TD3Config
 from locomotion.errors import unknown_name
 
 if TYPE_CHECKING:
     from tensordict import TensorDict
     from torch import nn
-
-    from locomotion.config import TaskConfig
 
 
 class Implementation(Protocol):
@@ -42,12 +42,15 @@ class Implementation(Protocol):
 @dataclass(frozen=True)
 class Algorithm:
     name: str  # `--algo NAME`; its settings are the task's `[algo.NAME]` table
+    settings_type: type  # that table's dataclass (`locomotion/config.py`)
     loop: Literal["on_policy", "off_policy"]  # which runner of `locomotion.train` drives it
     implementation: str  # "module:Class", imported by `load`
     bounded_actions: bool  # actions tanh-bounded in ±action_bound (an export's `actions.bound`)
 
     def settings(self, task: TaskConfig) -> Any:
-        return getattr(task.algo, self.name)
+        settings = getattr(task.algo, self.name)
+        assert isinstance(settings, self.settings_type), f"algo.{self.name} is not a {self.settings_type}"
+        return settings
 
     def load(self) -> type[Implementation]:
         module, _, name = self.implementation.partition(":")
@@ -58,10 +61,10 @@ DEFAULT_ALGORITHM = "ppo"
 ALGORITHMS = {
     entry.name: entry
     for entry in (
-        Algorithm("ppo", "on_policy", "locomotion.algos.ppo:PPO", bounded_actions=False),
-        Algorithm("sac", "off_policy", "locomotion.algos.sac:SAC", bounded_actions=True),
-        Algorithm("td3", "off_policy", "locomotion.algos.td3:TD3", bounded_actions=True),
-        Algorithm("ddpg", "off_policy", "locomotion.algos.td3:TD3", bounded_actions=True),
+        Algorithm("ppo", PPOConfig, "on_policy", "locomotion.algos.ppo:PPO", bounded_actions=False),
+        Algorithm("sac", SACConfig, "off_policy", "locomotion.algos.sac:SAC", bounded_actions=True),
+        Algorithm("td3", TD3Config, "off_policy", "locomotion.algos.td3:TD3", bounded_actions=True),
+        Algorithm("ddpg", TD3Config, "off_policy", "locomotion.algos.td3:TD3", bounded_actions=True),
     )
 }
 
