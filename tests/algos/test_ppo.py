@@ -138,11 +138,32 @@ def test_the_rollout_buffer_stores_what_rsl_rls_storage_stores_and_starts_over_w
     torch.testing.assert_close(buffer.actions[1], plain.actions[1], rtol=0, atol=0)
 
 
-def test_an_update_keeps_every_model_buffer_where_a_captured_step_reads_it():
-    torch.manual_seed(0)
+def new_algorithm() -> PPO:
     env = types.SimpleNamespace(num_envs=NUM_ENVS, num_actions=NUM_ACTIONS)
     cfg = rsl_rl_cfg(task(compile=False, num_mini_batches=2)) | {"multi_gpu": None}
-    algorithm = PPO.construct_algorithm(observations(), env, cfg, "cpu")
+    return PPO.construct_algorithm(observations(), env, cfg, "cpu")
+
+
+def rollout_and_update(algorithm: PPO) -> None:
+    """One rollout of random observations and rewards, then an update (normalizers and weights move)."""
+    with torch.inference_mode():
+        for _ in range(NUM_STEPS):
+            obs = observations()
+            algorithm.act(obs)
+            algorithm.process_env_step(obs, torch.randn(NUM_ENVS), torch.zeros(NUM_ENVS), {})
+        algorithm.compute_returns(observations())
+    algorithm.update()
+
+
+def trained_algorithm() -> PPO:
+    algorithm = new_algorithm()
+    rollout_and_update(algorithm)
+    return algorithm
+
+
+def test_an_update_keeps_every_model_buffer_where_a_captured_step_reads_it():
+    torch.manual_seed(0)
+    algorithm = new_algorithm()
     assert isinstance(algorithm, PPO) and isinstance(algorithm.storage, RolloutBuffer)
     held = {
         (id(module), name): buffer
@@ -151,13 +172,7 @@ def test_an_update_keeps_every_model_buffer_where_a_captured_step_reads_it():
         if buffer is not None
     }
     before = {key: buffer.clone() for key, buffer in held.items()}
-    with torch.inference_mode():
-        for _ in range(NUM_STEPS):
-            obs = observations()
-            algorithm.act(obs)
-            algorithm.process_env_step(obs, torch.randn(NUM_ENVS), torch.zeros(NUM_ENVS), {})
-        algorithm.compute_returns(observations())
-    algorithm.update()
+    rollout_and_update(algorithm)
     after = {
         (id(module), name): buffer
         for module in algorithm._buffer_owners()
@@ -167,3 +182,41 @@ def test_an_update_keeps_every_model_buffer_where_a_captured_step_reads_it():
     assert any(
         not torch.equal(buffer, before[key]) for key, buffer in held.items()
     )  # ... with the new values
+
+
+def test_the_play_actor_acts_as_the_trained_actors_mean():
+    torch.manual_seed(0)
+    algorithm = trained_algorithm()
+    settings = task(compile=False)
+    actor = PPO.play_actor(
+        settings, settings.algo.ppo, observations(), NUM_ACTIONS, algorithm.actor.state_dict()
+    )
+    obs = observations()
+    with torch.no_grad():
+        torch.testing.assert_close(
+            actor.eval()(obs), algorithm.actor(obs), rtol=0, atol=0
+        )  # deterministic: the mean
+    with pytest.raises(RuntimeError, match="Missing key"):
+        PPO.play_actor(settings, settings.algo.ppo, obs, NUM_ACTIONS, {})
+
+
+def test_a_saved_algorithm_loads_into_a_fresh_one_whole():
+    torch.manual_seed(0)
+    saved = trained_algorithm().save()
+    fresh = trained_algorithm()
+    assert fresh.load(saved, None, strict=True) is True  # rsl_rl's "resumed"
+    for name in ("actor", "critic"):
+        for key, value in getattr(fresh, name).state_dict().items():
+            torch.testing.assert_close(value, saved[f"{name}_state_dict"][key], rtol=0, atol=0, msg=key)
+    assert fresh.optimizer.state_dict()["state"].keys() == saved["optimizer_state_dict"]["state"].keys()
+    assert all(group["fused"] is False for group in fresh.optimizer.param_groups)  # CPU: no fused Adam
+    with pytest.raises(RuntimeError, match="Missing key"):  # strict: every weight or none
+        fresh.load(saved | {"actor_state_dict": {}}, None, strict=True)
+
+
+@pytest.mark.parametrize("recurrent", ["actor", "critic"])
+def test_a_recurrent_actor_or_critic_is_refused(recurrent):
+    algorithm = new_algorithm()
+    getattr(algorithm, recurrent).is_recurrent = True
+    with pytest.raises(UserInputError, match=r"^recurrent actors and critics are not supported$"):
+        PPO(algorithm.actor, algorithm.critic, algorithm.storage)
