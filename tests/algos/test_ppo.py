@@ -40,6 +40,21 @@ SETTINGS = {
 }
 
 
+PASSED_TO_PPO = (
+    "num_learning_epochs",
+    "num_mini_batches",
+    "clip_param",
+    "gamma",
+    "lam",
+    "value_loss_coef",
+    "entropy_coef",
+    "learning_rate",
+    "max_grad_norm",
+    "schedule",
+    "desired_kl",
+)
+
+
 def task(**changes):
     settings = SETTINGS | changes
     return load_task("go1-flat", tuple(f"algo.ppo.{key}={value}".lower() for key, value in settings.items()))
@@ -50,20 +65,9 @@ def test_every_setting_reaches_its_rsl_rl_key():
         "num_steps_per_env": NUM_STEPS,
         "torch_compile_mode": "default",
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
-        "algorithm": {
-            "class_name": "locomotion.algos.ppo:PPO",
-            "num_learning_epochs": 2,
-            "num_mini_batches": 3,
-            "clip_param": 0.1,
-            "gamma": 0.97,
-            "lam": 0.9,
-            "value_loss_coef": 0.5,
-            "entropy_coef": 0.002,
-            "learning_rate": 2e-4,
-            "max_grad_norm": 0.7,
-            "schedule": "fixed",
-            "desired_kl": 0.02,
-        },
+        # rsl_rl's PPO takes these under our settings' own names
+        "algorithm": {"class_name": "locomotion.algos.ppo:PPO"}
+        | {key: SETTINGS[key] for key in PASSED_TO_PPO},
         "actor": {
             "class_name": "MLPModel",
             "hidden_dims": [16, 8],
