@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import typing
 from typing import Annotated
 
 import numpy as np
@@ -76,7 +77,7 @@ def test_every_algorithm_has_its_settings_table_and_a_class_that_play_and_train_
     assert set(ALGORITHMS) == {f.name for f in dataclasses.fields(AlgoConfig)}
     task = load_task("go1-flat")
     for name, entry in ALGORITHMS.items():
-        assert AlgoConfig.__dataclass_fields__[name].type == entry.settings_type.__name__, name
+        assert typing.get_type_hints(AlgoConfig)[name] is entry.settings_type, name
         assert isinstance(entry.settings(task), entry.settings_type), name
         implementation = entry.load()
         for method in ("check", "play_actor"):

@@ -151,26 +151,31 @@ class CheckpointMeta:
         }
 
     @classmethod
-    def from_dict(cls, raw: dict[str, Any], where: str) -> CheckpointMeta:
+    def from_dict(cls, raw: Any, where: str) -> CheckpointMeta:
         """The meta a checkpoint holds, checked; one UserInputError naming `where` if it is not one."""
-        found = raw.get("format")
+        found = raw.get("format") if isinstance(raw, dict) else None
+        if found not in (1, CHECKPOINT_FORMAT):
+            raise UserInputError(
+                f"{where} is a checkpoint of format {found!r}; this locomotion reads "
+                f"{CHECKPOINT_FORMAT} and 1"
+            )
+        if found == 1 and "algo" in raw:
+            _check_algo(raw["algo"], where)
         try:
-            if found == 1:
-                _check_algo(raw["algo"], where)
-                return _from_format_1(raw)
-            if found != CHECKPOINT_FORMAT:
-                raise UserInputError(
-                    f"{where} is a checkpoint of format {found!r}; this locomotion reads "
-                    f"{CHECKPOINT_FORMAT} and 1"
-                )
-            sizes = raw["obs_sizes"]
-            if not isinstance(sizes, dict) or not all(isinstance(v, int) for v in sizes.values()):
-                raise DeployError(f"obs_sizes: expected group widths, got {sizes!r}")
-            meta = cls(config_from_dict(raw["task"]), sizes, spec_from_dict(raw["spec"], where))
-        except (KeyError, DeployError) as e:  # a missing key; a field of the wrong type
+            meta = _from_format_1(raw) if found == 1 else cls._decode(raw, where)
+        except (KeyError, ValueError) as e:  # a missing key, bad JSON, a field of the wrong type
             raise UserInputError(f"{where} holds no readable locomotion meta: {e}") from None
+        if found == 1:
+            _check_robot_unchanged(raw, meta)
         _check_algo(meta.algo, where)
         return meta
+
+    @classmethod
+    def _decode(cls, raw: dict[str, Any], where: str) -> CheckpointMeta:
+        sizes = raw["obs_sizes"]
+        if not isinstance(sizes, dict) or not all(isinstance(v, int) for v in sizes.values()):
+            raise DeployError(f"obs_sizes: expected group widths, got {sizes!r}")
+        return cls(config_from_dict(raw["task"]), sizes, spec_from_dict(raw["spec"], where))
 
 
 def _check_algo(algo: str, where: str) -> None:
@@ -182,21 +187,25 @@ def _check_algo(algo: str, where: str) -> None:
 
 def _from_format_1(raw: dict[str, Any]) -> CheckpointMeta:
     """Format 1 kept the task and the observation layout as JSON text and no spec: the spec is made
-    from the robot's files as they are now, which must still have the joints, default pose and
-    action scale that it trained with."""
+    from the robot's files as they are now."""
     task = config_from_dict(json.loads(raw["config"]))
     layout, history = json.loads(raw["obs_layout"]), json.loads(raw["obs_history"])
     sizes = {group: history[group] * sum(t["size"] for t in terms) for group, terms in layout.items()}
     policy_terms = [(t["name"], t["size"]) for t in layout["policy"]]
-    spec = flat_ground_spec(task, policy_terms, raw["algo"])
-    trained = (raw["joint_names"], raw["default_joint_pos"], raw["action_scale"])
+    return CheckpointMeta(task, sizes, flat_ground_spec(task, policy_terms, raw["algo"]))
+
+
+def _check_robot_unchanged(raw: dict[str, Any], meta: CheckpointMeta) -> None:
+    """A format-1 spec comes from the robot's files as they are now: they must still have the joints,
+    default pose and action scale that the policy trained with."""
+    spec = meta.spec
+    trained = (raw.get("joint_names"), raw.get("default_joint_pos"), raw.get("action_scale"))
     now = ([j.name for j in spec.joints], [j.default_pos for j in spec.joints], spec.actions.scale)
     if trained != now:
         raise UserInputError(
-            f"The checkpoint's robot {task.robot!r} has changed since training: joints, default pose or "
-            f"action scale {trained} then, {now} now"
+            f"The checkpoint's robot {meta.task.robot!r} has changed since training: joints, default pose "
+            f"or action scale {trained} then, {now} now"
         )
-    return CheckpointMeta(task, sizes, spec)
 
 
 def checkpoint_meta(env: LocomotionEnv, algo: str) -> CheckpointMeta:

@@ -16,7 +16,8 @@ from locomotion.config import load_task
 from locomotion.errors import UserInputError
 
 NUM_ENVS, NUM_STEPS, NUM_ACTIONS = 3, 4, 2
-# every PPO setting away from its default, so that a setting carried to the wrong key shows
+# every PPO setting away from its default (but obs_normalization, which the update test below
+# needs; the mapping test turns it off), so that a setting carried to the wrong key shows
 SETTINGS = {
     "num_steps_per_env": NUM_STEPS,
     "save_interval": 7,
@@ -61,7 +62,7 @@ def task(**changes):
 
 
 def test_every_setting_reaches_its_rsl_rl_key():
-    assert rsl_rl_cfg(task()) == {
+    assert rsl_rl_cfg(task(obs_normalization=False)) == {
         "num_steps_per_env": NUM_STEPS,
         "torch_compile_mode": "default",
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
@@ -72,14 +73,14 @@ def test_every_setting_reaches_its_rsl_rl_key():
             "class_name": "MLPModel",
             "hidden_dims": [16, 8],
             "activation": "tanh",
-            "obs_normalization": True,
+            "obs_normalization": False,
             "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.3},
         },
         "critic": {
             "class_name": "MLPModel",
             "hidden_dims": [12],
             "activation": "tanh",
-            "obs_normalization": True,
+            "obs_normalization": False,
         },
     }
     assert rsl_rl_cfg(task(compile=False))["torch_compile_mode"] is None
@@ -212,7 +213,10 @@ def test_a_saved_algorithm_loads_into_a_fresh_one_whole():
     for name in ("actor", "critic"):
         for key, value in getattr(fresh, name).state_dict().items():
             torch.testing.assert_close(value, saved[f"{name}_state_dict"][key], rtol=0, atol=0, msg=key)
-    assert fresh.optimizer.state_dict()["state"].keys() == saved["optimizer_state_dict"]["state"].keys()
+    loaded, kept = fresh.optimizer.state_dict()["state"], saved["optimizer_state_dict"]["state"]
+    assert loaded.keys() == kept.keys()
+    for index in kept:  # Adam's moments, not a fresh optimizer's
+        torch.testing.assert_close(loaded[index]["exp_avg"], kept[index]["exp_avg"], rtol=0, atol=0)
     assert all(group["fused"] is False for group in fresh.optimizer.param_groups)  # CPU: no fused Adam
     with pytest.raises(RuntimeError, match="Missing key"):  # strict: every weight or none
         fresh.load(saved | {"actor_state_dict": {}}, None, strict=True)
@@ -224,3 +228,10 @@ def test_a_recurrent_actor_or_critic_is_refused(recurrent):
     getattr(algorithm, recurrent).is_recurrent = True
     with pytest.raises(UserInputError, match=r"^recurrent actors and critics are not supported$"):
         PPO(algorithm.actor, algorithm.critic, algorithm.storage)
+
+
+def test_a_rollout_of_one_step_fits_the_buffer():
+    buffer = RolloutBuffer(RolloutStorage("rl", NUM_ENVS, 1, observations(), [NUM_ACTIONS]))
+    step = transition()
+    buffer.add_transition(step)
+    torch.testing.assert_close(buffer.actions[0], step.actions, rtol=0, atol=0)

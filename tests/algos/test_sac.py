@@ -161,6 +161,7 @@ def test_the_critic_loss_regresses_both_critics_on_the_soft_target():
 
 
 def test_the_actor_outputs_mean_and_a_log_std_squashed_into_its_range():
+    torch.manual_seed(0)  # the sampled actions below: not whatever the tests before left the generator at
     algo = _sac(log_std_range=(-5.0, 2.0))
     with torch.no_grad():
         for p in algo.actor.parameters():

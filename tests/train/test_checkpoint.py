@@ -33,6 +33,11 @@ def test_the_meta_reads_back_as_written_and_holds_the_exported_spec(trained_run,
     ("change", "message"),
     [
         (lambda meta: meta | {"format": 3}, "is a checkpoint of format 3; this locomotion reads 2 and 1"),
+        (lambda meta: [meta], "is a checkpoint of format None"),
+        (
+            lambda meta: meta | {"task": meta["task"] | {"episode_length_s": "long"}},
+            "holds no readable locomotion meta: episode_length_s: expected a number, got 'long'",
+        ),
         (
             lambda meta: {k: v for k, v in meta.items() if k != "spec"},
             "holds no readable locomotion meta: 'spec'",
@@ -62,6 +67,14 @@ def test_a_format_1_checkpoint_reads_with_its_spec_made_from_its_robot():
     assert meta.spec.task == meta.task.name == "go1-flat" and meta.algo == "ppo"
     assert meta.obs_sizes["policy"] == 48 and set(meta.obs_sizes) == set(meta.task.observations)
     assert CheckpointMeta.from_dict(meta.to_dict(), "upgraded") == meta  # and saves as format 2
+
+
+def test_a_format_1_checkpoint_with_broken_json_is_one_clear_error(tmp_path):
+    checkpoint = raw_checkpoint(bundled_policy("go1-flat"))
+    path = tmp_path / "model_0.pt"
+    save_atomic(checkpoint | {"meta": checkpoint["meta"] | {"obs_layout": "{"}}, path)
+    with pytest.raises(UserInputError, match=f"{path} holds no readable locomotion meta: Expecting"):
+        load_checkpoint(path)
 
 
 def test_a_format_1_checkpoint_whose_robot_changed_is_refused(tmp_path):
