@@ -53,17 +53,26 @@ def screenshots(urls: dict[str, str], folder: Path) -> dict[str, np.ndarray]:
     def shoot(name: str) -> np.ndarray:
         path = folder / f"{name}.png"
         command = [CHROMIUM, *FLAGS, f"--user-data-dir={folder / name}", f"--screenshot={path}", urls[name]]
-        subprocess.run(command, check=True, capture_output=True, timeout=180)
-        return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
+        for _ in range(3):  # on a busy machine software WebGL may not have drawn yet: shoot again
+            subprocess.run(command, check=True, capture_output=True, timeout=180)
+            image = np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
+            if not blank(image):
+                break
+        return image
 
     with ThreadPoolExecutor(max_workers=2) as pool:
         return dict(zip(urls, pool.map(shoot, urls), strict=True))
 
 
+def blank(image: np.ndarray) -> bool:
+    """Nearly one colour: no scene drawn."""
+    return image.std() <= 10 or len(np.unique(image.reshape(-1, 3), axis=0)) <= 100
+
+
 def assert_robots_in_view(shot: np.ndarray, empty: np.ndarray, region: tuple[slice, slice], least: float):
     """Neither canvas is blank, and at least a fraction `least` of `region`'s pixels changed."""
     for image in (shot, empty):
-        assert image.std() > 10 and len(np.unique(image.reshape(-1, 3), axis=0)) > 100, "a blank canvas"
+        assert not blank(image), "a blank canvas"
     changed = np.abs(shot[region] - empty[region]).sum(-1) > 60  # [h, w]
     assert changed.mean() > least, f"only {changed.mean():.2%} of the region changed"
 
