@@ -55,11 +55,13 @@ def test_resume_after_sigkill(tmp_path):
     killed_at = load_checkpoint(last)
     for path in run_dir.glob("model_*.pt"):  # every checkpoint on disk is whole
         load_checkpoint(path)
-    assert not list(run_dir.glob(".*.tmp"))
+    # A kill in the middle of a save leaves its temporary file; make sure one is there for resume to clear.
+    (run_dir / f".model_{killed_at['iter'] + 1}.pt.cut.tmp").write_bytes(b"half a checkpoint")
 
     result = run_cli("train", "--resume", run_dir, "--iterations", "2", "--device", "cpu")
     assert result.returncode == 0, result.stderr
     assert f"iteration {killed_at['iter'] + 1}" in result.stdout
+    assert not list(run_dir.glob(".*.tmp"))
 
     resumed = load_checkpoint(latest_checkpoint(run_dir))
     assert resumed["iter"] == killed_at["iter"] + 2  # the counter went on from the checkpoint
