@@ -16,6 +16,7 @@ from locomotion.cli.common import (
     chosen_device,
     formatter,
 )
+from locomotion.errors import UserInputError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -37,7 +38,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     add_env_options(p, "envs (default: commands x eval.envs_per_command; with --terrain-matrix: per cell)")
     p.add_argument(
-        "--json", type=Path, default=None, help="where to write the report (default: eval-<task>.json)"
+        "--json",
+        type=Path,
+        default=None,
+        help="the report, without --terrain-matrix (default: eval-<task>.json, or with --terrain "
+        "eval-<task>-held-out.json)",
     )
     terrain = p.add_mutually_exclusive_group()
     terrain.add_argument(
@@ -73,6 +78,14 @@ def run(args: argparse.Namespace) -> None:
     )
     from locomotion.terrain.held_out import held_out_terrain
 
+    if args.out is not None and not args.terrain_matrix:
+        raise UserInputError(
+            f"--out {args.out} names the --terrain-matrix folder; this report goes to --json FILE"
+        )
+    if args.json is not None and args.terrain_matrix:
+        raise UserInputError(
+            f"--json {args.json}: --terrain-matrix writes its CSV, JSON and heatmap to --out FOLDER"
+        )
     task, checkpoint = task_and_checkpoint(args.task, args.checkpoint, tuple(args.overrides))
     device = chosen_device(args.device)
     if args.terrain_matrix:

@@ -78,6 +78,16 @@ CASES = [
         ["eval", "go1-flat", "--num-envs", "2", "--device", "cpu"],
         "--num-envs 2 is fewer than the",
     ),
+    (
+        "--out without --terrain-matrix",
+        ["eval", "go1-flat", "--terrain", "slope_up:degrees=25", "--out", "held-out"],
+        "--out held-out names the --terrain-matrix folder; this report goes to --json FILE",
+    ),
+    (
+        "--json with --terrain-matrix",
+        ["eval", "go1-flat", "--terrain-matrix", "--json", "matrix.json"],
+        "--json matrix.json: --terrain-matrix writes its CSV, JSON and heatmap to --out FOLDER",
+    ),
     ("port out of range", ["replay", "a.npz", "--port", "70000"], "must be in 0..65535, got 70000"),
     (
         "record without .npz",
