@@ -52,7 +52,7 @@ def test_a_preset_tables_defaults_are_the_presets():
         (["config", "go1-flat", "--set", "rewards.feet_air_time.thresh=1"], "feet_air_time.thresh"),
         (
             ["config", "go1-rough", "--set", "terrain.level_ranges={stairs_up={step_hight=[0, 0.1]}}"],
-            "Unknown parameter 'terrain.stairs_up.step_hight'",
+            "Unknown parameter 'terrain.level_ranges.stairs_up.step_hight'",
         ),
     ],
 )

@@ -77,7 +77,9 @@ def level_params(cfg: TerrainConfig, name: str, difficulty: float) -> dict[str, 
     if name not in TILE_TYPES:
         raise unknown_name("terrain type", name, TILE_TYPES)
     ranges = cfg.level_ranges.get(name, {})
-    return check_params(TILE_TYPES[name].make, tile_params(name, difficulty, ranges), f"terrain.{name}")
+    return check_params(
+        TILE_TYPES[name].make, tile_params(name, difficulty, ranges), f"terrain.level_ranges.{name}"
+    )
 
 
 def generate(cfg: TerrainConfig) -> Terrain:

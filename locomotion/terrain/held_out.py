@@ -37,5 +37,8 @@ def held_out_terrain(cfg: TerrainConfig, spec: str) -> TerrainConfig:
         proportions={name: 1.0},
         level_ranges=cfg.level_ranges | {name: ranges},
     )
-    generate(terrain)  # checks the type, the parameters and what the heightfield can make
+    try:
+        generate(terrain)  # checks the type, the parameters and what the heightfield can make
+    except UserInputError as e:
+        raise UserInputError(f"--terrain {spec!r}: {e}") from None
     return terrain

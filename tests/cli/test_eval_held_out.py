@@ -40,8 +40,14 @@ def test_held_out_terrains_report_success_falls_and_distance(tmp_path):
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
-        ("stair:step_height=0.1", "Unknown terrain type 'stair'. Did you mean 'stairs_up'?"),
-        ("stairs_up:riser=0.1", "Unknown parameter 'terrain.stairs_up.riser'"),
+        (
+            "stair:step_height=0.1",
+            "--terrain 'stair:step_height=0.1': Unknown terrain type 'stair'. Did you mean 'stairs_up'?",
+        ),
+        (
+            "stairs_up:riser=0.1",
+            "--terrain 'stairs_up:riser=0.1': Unknown parameter 'terrain.level_ranges.stairs_up.riser'",
+        ),
         (
             "stairs_up:step_height=high",
             "--terrain 'stairs_up:step_height=high': step_height='high' is not a number",
@@ -57,8 +63,15 @@ def test_a_bad_spec_is_one_line_naming_it(spec, message):
     ("spec", "message"),
     [
         ("stairs_up:step_height", "--terrain 'stairs_up:step_height': 'step_height' is not PARAM=VALUE"),
-        ("slope_up:degrees=90", "terrain.slope_up.degrees must be in [0, 90), got 90.0"),
-        ("stepping_stones:gap=0.05", "stepping_stones gap 0.05 m is less than 2 samples"),
+        (
+            "slope_up:degrees=90",
+            "--terrain 'slope_up:degrees=90': terrain.level_ranges.slope_up.degrees must be in [0, 90), "
+            "got 90.0",
+        ),
+        (
+            "stepping_stones:gap=0.05",
+            "--terrain 'stepping_stones:gap=0.05': stepping_stones gap 0.05 m is less than 2 samples",
+        ),
     ],
 )
 def test_specs_out_of_range_or_beyond_the_heightfield_are_refused(spec, message):

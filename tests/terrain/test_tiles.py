@@ -119,7 +119,9 @@ def test_level_ranges_are_checked_against_the_tile_types():
     assert grid({"flat": {}}).heights.max() == 0  # a type the grid does not use is still checked
     with pytest.raises(UserInputError, match=r"Unknown terrain type 'stair'"):
         grid({"stair": {"step_height": (0.0, 0.1)}})
-    with pytest.raises(UserInputError, match=r"Unknown parameter 'terrain.stairs_up.riser'"):
+    with pytest.raises(UserInputError, match=r"Unknown parameter 'terrain.level_ranges.stairs_up.riser'"):
         grid({"stairs_up": {"riser": (0.0, 0.1)}})
-    with pytest.raises(UserInputError, match=r"^terrain.stairs_up.step_height must be >= 0, got -0.1$"):
+    with pytest.raises(
+        UserInputError, match=r"^terrain.level_ranges.stairs_up.step_height must be >= 0, got -0.1$"
+    ):
         grid({"stairs_up": {"step_height": (-0.1, 0.1)}})
