@@ -38,6 +38,18 @@ def test_the_ring_keeps_the_newest_steps_and_never_pairs_across_its_seam():
     assert batch.bootstrap.eq(1).all() and batch.discount.eq(GAMMA).all()
 
 
+def test_a_buffer_not_yet_full_samples_only_the_steps_written():
+    buffer = _buffer(capacity=8, n_step=2)
+    for t in range(2):
+        _add(buffer, t)
+    with pytest.raises(AssertionError):  # no step has its n successors stored yet
+        buffer.sample(1)
+    for t in range(2, 5):
+        _add(buffer, t)
+    s = buffer.sample(256).obs["policy"][:, 0]
+    assert set((s % 100).tolist()) == {0.0, 1.0, 2.0}  # slots 5..7 were never written
+
+
 def test_n_step_returns_stop_at_the_first_done():
     buffer = _buffer(capacity=8, n_step=3)
     for t in range(6):
