@@ -2,7 +2,8 @@
 
     python3 tools/mutation_prepare.py WORKDIR MODULE TEST...
 
-- pyproject.toml's [tool.mutmut] gets `only_mutate = [MODULE]` and the tests to select;
+- pyproject.toml's [tool.mutmut] gets `only_mutate = [MODULE]`, the tests to select, and
+  tools/mutmut_fixtures.py as a pytest plugin;
 - MODULE's decorated functions (`@register`, `@torch.no_grad()`) become undecorated ones followed by
   `name = decorator(name)`, which Python defines as the same thing: mutmut skips decorated functions,
   and the term functions are all decorated. @property, @staticmethod and @classmethod stay.
@@ -51,6 +52,10 @@ def main(workdir: Path, module: str, tests: list[str]) -> None:
         r"(?m)^pytest_add_cli_args_test_selection = .*$",
         f"pytest_add_cli_args_test_selection = {toml_list(tests)}",
         text,
+    )
+    # every test is credited with its shared fixtures' calls (tools/mutmut_fixtures.py)
+    text = re.sub(
+        r"(?m)^pytest_add_cli_args = \[", 'pytest_add_cli_args = ["-p", "tools.mutmut_fixtures", ', text
     )
     pyproject.write_text(text)
     source = workdir / module

@@ -98,6 +98,9 @@ def test_random_rough_has_its_amplitude_on_a_10_cm_lattice(terrain, level, ampli
     # every other sample lies halfway between its neighbours: the lattice is 2 samples = 0.1 m
     np.testing.assert_allclose(heights[:, 1:-1:2], (heights[:, :-2:2] + heights[:, 2::2]) / 2, atol=1e-6)
     np.testing.assert_allclose(heights[1:-1:2], (heights[:-2:2] + heights[2::2]) / 2, atol=1e-6)
+    # and no coarser: the lattice points between them bend the surface
+    bend = np.abs(heights[:, 2:-1:2] - (heights[:, 1:-2:2] + heights[:, 3::2]) / 2)
+    assert bend.max(axis=0).min() > 1e-4
 
 
 @pytest.mark.parametrize(("level", "amplitude"), [(0, 0.05), (4, 0.05 + 0.6 / 9), (9, 0.20)])
