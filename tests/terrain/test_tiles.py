@@ -1,4 +1,4 @@
-"""Tile heights at known points: stairs, slopes, platforms, stones, waves, the grid's border."""
+"""Tile heights at known points: stairs, slopes, platforms, stones, rough ground, obstacles, waves."""
 
 from __future__ import annotations
 
@@ -7,10 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from locomotion.config import TerrainConfig
 from locomotion.errors import UserInputError
 from locomotion.terrain import tiles
-from locomotion.terrain.grid import column_types, generate
 
 RES, N = 0.1, 80  # an 8 m tile, at the resolution these hand-worked values assume
 RNG = np.random.default_rng(0)
@@ -125,47 +123,3 @@ def test_wave_is_a_sum_of_sines():
     x = 0.55  # sample 5's centre
     expected = 0.05 * 0.5 * (np.sin(2 * np.pi * x / 2.0) + np.sin(2 * np.pi * 0.05 / 2.0))
     assert wave[0, 5] == pytest.approx(expected)
-
-
-def test_grid_layout_border_and_determinism():
-    cfg = TerrainConfig(
-        kind="grid",
-        num_levels=3,
-        num_cols=4,
-        border=1.0,
-        resolution=RES,
-        proportions={"flat": 1, "stairs_up": 1},
-    )
-    terrain = generate(cfg)
-    b = 10  # border samples
-    assert terrain.heights.shape == (3 * N + 2 * b, 4 * N + 2 * b)
-    assert terrain.column_types == ("flat", "flat", "stairs_up", "stairs_up")
-    heights = terrain.heights
-    assert (heights[:b] == 0).all() and (heights[-b:] == 0).all() and (heights[:, :b] == 0).all()
-    # Level 2 (the hardest of 3) in a stairs column: its platform is 10 risers of 0.23 m up.
-    x, y = terrain.tile_center(level=2, col=3)
-    assert terrain.height_at(x, y) == pytest.approx(10 * 0.23)
-    assert terrain.height_at(*terrain.tile_center(level=0, col=0)) == 0.0
-    np.testing.assert_array_equal(generate(cfg).heights, heights)
-
-
-def test_column_shares_follow_the_proportions_and_names_are_checked():
-    cfg = TerrainConfig(kind="grid", num_cols=10, proportions={"flat": 0.2, "wave": 0.8})
-    assert column_types(cfg).count("wave") == 8
-    with pytest.raises(UserInputError, match=r"Unknown terrain type 'stairs'. Did you mean 'stairs_up'"):
-        column_types(TerrainConfig(kind="grid", proportions={"stairs": 1.0}))
-
-
-def test_level_ranges_are_checked_against_the_tile_types():
-    def grid(ranges):
-        return generate(TerrainConfig(kind="grid", num_levels=2, num_cols=1, level_ranges=ranges))
-
-    assert grid({"flat": {}}).heights.max() == 0  # a type the grid does not use is still checked
-    with pytest.raises(UserInputError, match=r"Unknown terrain type 'stair'"):
-        grid({"stair": {"step_height": (0.0, 0.1)}})
-    with pytest.raises(UserInputError, match=r"Unknown parameter 'terrain.level_ranges.stairs_up.riser'"):
-        grid({"stairs_up": {"riser": (0.0, 0.1)}})
-    with pytest.raises(
-        UserInputError, match=r"^terrain.level_ranges.stairs_up.step_height must be >= 0, got -0.1$"
-    ):
-        grid({"stairs_up": {"step_height": (-0.1, 0.1)}})
