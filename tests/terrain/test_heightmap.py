@@ -34,6 +34,15 @@ def test_exact_at_nodes_and_linear_between():
     assert heightmap.sample(torch.zeros(4, 7, 2)).shape == (4, 7)
 
 
+def test_each_cell_interpolates_its_own_corners_up_to_the_far_edge():
+    tent = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0], [2.0, 3.0, 2.0]], dtype=np.float32)  # bends at both
+    terrain = Terrain(
+        tent, resolution=1.0, origin=(0.0, 0.0), tile_size=3.0, num_levels=1, column_types=("flat",)
+    )
+    points = torch.tensor([[1.5, 0.0], [2.0, 0.0], [0.0, 1.5], [1.5, 1.5]])  # in the last column and row
+    torch.testing.assert_close(HeightMap(terrain, "cpu").sample(points), torch.tensor([0.5, 0.0, 1.0, 1.5]))
+
+
 def test_matches_mujocos_heightfield():
     terrain = generate(
         TerrainConfig(kind="grid", num_levels=2, num_cols=2, proportions={"stairs_up": 1, "wave": 1})
