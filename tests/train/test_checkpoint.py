@@ -10,7 +10,13 @@ from locomotion.deploy import read_spec
 from locomotion.errors import UserInputError
 from locomotion.export import export
 from locomotion.policy import bundled_policy
-from locomotion.train.checkpoint import CHECKPOINT_FORMAT, CheckpointMeta, load_checkpoint, save_atomic
+from locomotion.train.checkpoint import (
+    CHECKPOINT_FORMAT,
+    CheckpointMeta,
+    load_checkpoint,
+    restore_state,
+    save_atomic,
+)
 
 
 def raw_checkpoint(path) -> dict:
@@ -96,3 +102,22 @@ def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(trained_r
         match=r"Unknown policy type 'dqn' in checkpoint .*model_1.pt. Valid types are: \['ppo'",
     ):
         load_checkpoint(path)
+
+
+def test_restoring_goes_on_at_the_next_iteration_or_names_why_the_state_does_not_fit(trained_run):
+    path = trained_run / "model_1.pt"
+    checkpoint = load_checkpoint(path)
+    loaded = []
+    assert restore_state(checkpoint, path, "ppo", loaded.append) == checkpoint["iter"] + 1
+    assert loaded == [checkpoint]
+
+    def misshapen(_):
+        raise RuntimeError("\n  size mismatch for mlp.0.weight: [512, 48] vs [512, 45]\n  and more")
+
+    with pytest.raises(UserInputError) as error:
+        restore_state(checkpoint, path, "ppo", misshapen)
+    assert str(error.value) == (
+        f"Checkpoint {path} does not fit this task: size mismatch for mlp.0.weight: [512, 48] vs [512, 45]"
+    )
+    with pytest.raises(UserInputError, match=r"model_1.pt holds a 'ppo' policy, not SAC$"):
+        restore_state(checkpoint, path, "sac", loaded.append)
