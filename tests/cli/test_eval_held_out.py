@@ -72,6 +72,15 @@ def test_a_bad_spec_is_one_line_naming_it(spec, message):
             "stepping_stones:gap=0.05",
             "--terrain 'stepping_stones:gap=0.05': stepping_stones gap 0.05 m is less than 2 samples",
         ),
+        # a second ':' or '=' belongs to the value, which is then no number
+        (
+            "stairs_up:step_height=0.1:2",
+            "--terrain 'stairs_up:step_height=0.1:2': step_height='0.1:2' is not",
+        ),
+        (
+            "stairs_up:step_height=0.1=2",
+            "--terrain 'stairs_up:step_height=0.1=2': step_height='0.1=2' is not",
+        ),
     ],
 )
 def test_specs_out_of_range_or_beyond_the_heightfield_are_refused(spec, message):
@@ -88,3 +97,7 @@ def test_a_spec_fixes_its_parameters_and_keeps_the_task_s_other_ranges():
         "stairs_up": {"step_height": (0.0, 0.1), "step_width": (0.5, 0.5)},
         "wave": {},
     }
+    # a flat task's plane becomes a grid; every parameter given is fixed
+    stones = held_out_terrain(TerrainConfig(kind="plane"), "stepping_stones:gap=0.25, stone=1.0")
+    assert stones.kind == "grid"
+    assert stones.level_ranges == {"stepping_stones": {"gap": (0.25, 0.25), "stone": (1.0, 1.0)}}

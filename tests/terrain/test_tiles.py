@@ -105,17 +105,17 @@ def test_random_rough_interpolates_linearly_between_independent_lattice_draws():
 def test_obstacle_boxes_have_faces_of_half_a_metre_to_two_and_lie_anywhere_on_the_tile(monkeypatch):
     monkeypatch.setattr(tiles, "OBSTACLES", 1)  # one box per tile, so that each is measured whole,
     monkeypatch.setattr(tiles, "PLATFORM", 0.0)  # and none is cut by the platform
-    faces, first, last = [], [], []
+    faces, first, last = [], [], []  # per box: along y (rows), along x (columns)
     for seed in range(300):
         heights = tiles.obstacles(N, RES, np.random.default_rng(seed), height=0.2)
         rows, cols = np.nonzero(heights)
         sunk = int(heights[rows[0], cols[0]] < 0)
         # a raised box covers its face's end samples, a sunk one only the samples between (see box)
-        faces += [(rows.max() - rows.min() + 2 * sunk) * RES, (cols.max() - cols.min() + 2 * sunk) * RES]
-        first += [rows.min() - sunk, cols.min() - sunk]
-        last += [rows.max() + sunk, cols.max() + sunk]
-    assert min(faces) == pytest.approx(0.5) and max(faces) == pytest.approx(2.0)
-    assert min(first) == 0 and max(last) == N - 1
+        faces.append(((rows.max() - rows.min() + 2 * sunk) * RES, (cols.max() - cols.min() + 2 * sunk) * RES))
+        first.append((rows.min() - sunk, cols.min() - sunk))
+        last.append((rows.max() + sunk, cols.max() + sunk))
+    np.testing.assert_allclose([np.min(faces, axis=0), np.max(faces, axis=0)], [[0.5, 0.5], [2.0, 2.0]])
+    assert np.min(first, axis=0).tolist() == [0, 0] and np.max(last, axis=0).tolist() == [N - 1, N - 1]
 
 
 def test_wave_is_a_sum_of_sines():
