@@ -94,3 +94,15 @@ def test_terminations_zero_the_bootstrap_and_timeouts_do_not():
         batch.rewards, batch.bootstrap, batch.discount, next_q, torch.full((2,), 2.0), torch.tensor(0.5)
     )
     assert y.tolist() == pytest.approx([3.5, 2.0])
+
+
+def test_every_tensor_lives_on_the_buffer_s_device():
+    # "meta" tensors hold shapes only; one made without the buffer's device would land on the CPU
+    buffer = ReplayBuffer(8, 2, {"policy": 1}, 1, 2, GAMMA, "meta")
+    meta = torch.zeros(2, device="meta")
+    for _ in range(4):
+        buffer.add({"policy": meta[:, None]}, meta[:, None], meta, meta.bool(), meta.bool())
+    batch = buffer.sample(3)
+    held = [*buffer.obs.values(), *(v for v in vars(buffer).values() if isinstance(v, torch.Tensor))]
+    drawn = [*batch.obs.values(), *batch.next_obs.values(), batch.actions, batch.rewards, batch.bootstrap]
+    assert {t.device.type for t in [*held, *drawn, batch.discount]} == {"meta"}

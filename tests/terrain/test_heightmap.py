@@ -43,6 +43,14 @@ def test_each_cell_interpolates_its_own_corners_up_to_the_far_edge():
     torch.testing.assert_close(HeightMap(terrain, "cpu").sample(points), torch.tensor([0.5, 0.0, 1.0, 1.5]))
 
 
+def test_its_tensors_live_on_the_device_asked_for():
+    # "meta" tensors hold shapes only; one made without the device would land on the CPU
+    heightmap = HeightMap(small_terrain(), "meta")
+    held = [v for v in vars(heightmap).values() if isinstance(v, torch.Tensor)]
+    sampled = heightmap.sample(torch.zeros(5, 2, device="meta"))
+    assert len(held) == 2 and {t.device.type for t in [*held, sampled]} == {"meta"}
+
+
 def test_matches_mujocos_heightfield():
     terrain = generate(
         TerrainConfig(kind="grid", num_levels=2, num_cols=2, proportions={"stairs_up": 1, "wave": 1})
