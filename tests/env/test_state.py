@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 import torch
 
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
+from locomotion.env.state import RobotState
 
 NUM_ENVS = 2
+SIM_VIEWS = ("qpos", "qvel", "sensordata", "actuator_force")  # what RobotState reads of the sim
 
 
 @pytest.fixture(scope="module")
@@ -49,3 +53,14 @@ def test_fields_have_one_row_per_env_and_the_documented_widths(go1_env):
         assert getattr(state, name).shape == (NUM_ENVS, width), name
     for name in ("joint_pos", "joint_vel", "joint_torque", "joint_acc"):
         assert getattr(state, name).shape == (NUM_ENVS, nj), name
+
+
+def test_every_tensor_lives_on_the_sim_s_device(go1_env):
+    # A simulator stand-in on the "meta" device (shapes only): a tensor made without the sim's
+    # device would land on the CPU.
+    sim = go1_env.sim
+    views = {name: torch.zeros_like(getattr(sim, name), device="meta") for name in SIM_VIEWS}
+    stand_in = SimpleNamespace(scene=sim.scene, device="meta", num_worlds=NUM_ENVS, **views)
+    state = RobotState(stand_in, policy_dt=0.02)
+    tensors = [v for v in vars(state).values() if isinstance(v, torch.Tensor)] + list(state.sensors.values())
+    assert len(tensors) > 20 and {t.device.type for t in tensors} == {"meta"}
