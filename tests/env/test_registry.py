@@ -11,15 +11,11 @@ from locomotion.env.registry import Registry
 from locomotion.errors import UserInputError
 from locomotion.ranges import POSITIVE
 
-bonus = Registry("bonus")
 
-
-@bonus.register
 def scaled(env, *, scale: Annotated[float, POSITIVE] = 1.0):
     return env * scale
 
 
-@bonus.register
 class Counter:
     """A stateful term: counts its calls."""
 
@@ -31,14 +27,23 @@ class Counter:
         return torch.tensor(float(self.calls))
 
 
-def test_terms_are_listed_sorted_and_looked_up_by_name():
+@pytest.fixture
+def bonus() -> Registry:
+    """A registry of its own, made inside each test (so mutation testing sees it made)."""
+    registry = Registry("bonus")
+    for term in (scaled, Counter):
+        assert registry.register(term) is term
+    return registry
+
+
+def test_terms_are_listed_sorted_and_looked_up_by_name(bonus):
     assert bonus.names() == ["Counter", "scaled"]
     assert bonus.get("scaled") is scaled
     with pytest.raises(UserInputError, match=r"^Unknown bonus term 'scaledd'. Did you mean 'scaled'\?"):
         bonus.get("scaledd")
 
 
-def test_a_built_term_has_its_checked_parameters_bound():
+def test_a_built_term_has_its_checked_parameters_bound(bonus):
     term = bonus.build("scaled", {"scale": 3}, None, "bonus.scaled")
     torch.testing.assert_close(term(torch.tensor(2.0)), torch.tensor(6.0))
     assert bonus.check("scaled", {"scale": 3}, "bonus.scaled") == (scaled, {"scale": 3.0})
@@ -46,6 +51,6 @@ def test_a_built_term_has_its_checked_parameters_bound():
         bonus.build("scaled", {"scale": -1}, None, "bonus.scaled")
 
 
-def test_a_stateful_term_is_built_once_and_keeps_its_state_between_calls():
+def test_a_stateful_term_is_built_once_and_keeps_its_state_between_calls(bonus):
     term = bonus.build("Counter", {"start": 5}, None, "bonus.Counter")
     assert [term(None).item() for _ in range(2)] == [6.0, 7.0]

@@ -59,6 +59,16 @@ def test_easiest_tiles_are_gentle_and_hardest_are_hard():
         assert hard > easy, name
 
 
+def test_a_tile_type_registers_under_its_name_with_its_level_table(monkeypatch):
+    monkeypatch.setattr(tiles, "TILE_TYPES", dict(tiles.TILE_TYPES))  # the real table stays as it was
+
+    def ramp(n, resolution, rng, *, rise: float):
+        return np.zeros((n, n))
+
+    assert tiles.register(rise=(0.0, 1.0))(ramp) is ramp
+    assert tiles.TILE_TYPES["ramp"] == tiles.TileType(ramp, {"rise": (0.0, 1.0)})
+
+
 def test_level_tables_interpolate_and_ranges_replace_their_entries():
     assert tiles.tile_params("stepping_stones", 0.25) == pytest.approx({"stone": 1.25, "gap": 0.2})
     assert tiles.tile_params("stairs_up", 0.5, {"step_height": (0.0, 0.1)}) == {"step_height": 0.05}
