@@ -43,7 +43,6 @@ class ObsSlice:
     name: str
     start: int
     size: int
-    scale: float
 
 
 def check_terms(task: TaskConfig) -> None:
@@ -90,7 +89,7 @@ class ObservationManager:
             value = term(env)
             if first_call:
                 _check_output(name, "Observation", value, env.num_envs, torch.float32, 2)
-                slices.append(ObsSlice(name, start, value.shape[1], term_cfg.scale))
+                slices.append(ObsSlice(name, start, value.shape[1]))
                 start += value.shape[1]
             if cfg.noise and term_cfg.noise > 0:
                 u = torch.rand(value.shape, device=value.device, generator=self._generator)
@@ -124,9 +123,7 @@ class RewardManager:
     env's episode, in the order of `names`; both are written in place.
     """
 
-    def __init__(
-        self, terms: Mapping[str, RewardTermConfig], env: LocomotionEnv, only_positive: bool = False
-    ):
+    def __init__(self, terms: Mapping[str, RewardTermConfig], env: LocomotionEnv, only_positive: bool):
         self.only_positive = only_positive
         self.names = list(terms)
         self._terms = [REWARDS.build(name, t.params, env, f"rewards.{name}") for name, t in terms.items()]

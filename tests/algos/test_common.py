@@ -178,7 +178,8 @@ def test_the_policy_is_bound_tanh_of_the_first_outputs_and_play_reads_the_policy
         play = PlayPolicy(algo.actor)
         torch.testing.assert_close(play({"policy": obs, "critic": batch.obs["critic"]}), expected)
         for exported in (play.as_jit(), play.as_onnx(verbose=False)):
-            assert exported is not algo.actor  # a copy: exporting leaves the live actor alone
+            # a deep copy: exporting (which turns it to eval mode) leaves the live actor alone
+            assert not {id(p) for p in exported.parameters()} & {id(p) for p in algo.actor.parameters()}
             torch.testing.assert_close(exported(obs), expected)
         q = algo.critic(batch.obs["critic"], batch.actions)
         assert q.shape == (2, len(obs))

@@ -89,7 +89,7 @@ def test_a_reset_restarts_the_stateful_terms_of_the_reset_envs_only():
     env = crafted(
         foot_contact=torch.zeros(2, 1, dtype=torch.bool), commands=torch.tensor([[1.0, 0.0, 0.0]] * 2)
     )
-    manager = RewardManager({"feet_air_time": RewardTermConfig(1.0, {"threshold": 0.0})}, env)
+    manager = RewardManager({"feet_air_time": RewardTermConfig(1.0, {"threshold": 0.0})}, env, False)
     for _ in range(3):
         manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
     manager.reset(torch.tensor([False, True]))
@@ -150,7 +150,7 @@ def test_terminations_or_their_terms_and_remember_which_fired():
 
 def test_a_term_of_the_wrong_type_or_size_is_named_on_its_first_call():
     env = crafted(base_lin_vel=RISING.double())  # lin_vel_z returns float64
-    manager = RewardManager(TERMS, env)
+    manager = RewardManager(TERMS, env, only_positive=False)
     with pytest.raises(
         TypeError,
         match=r"^Reward term 'lin_vel_z' must return a 1-D torch.float32 tensor, "
@@ -159,7 +159,7 @@ def test_a_term_of_the_wrong_type_or_size_is_named_on_its_first_call():
         manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
     env = crafted(3, base_lin_vel=RISING)  # 2 rows of state for 3 envs
     with pytest.raises(TypeError, match=r"Reward term 'lin_vel_z' returned 2 rows for 3 envs"):
-        RewardManager(TERMS, env).compute(env, valid=torch.ones(3, dtype=torch.bool))
+        RewardManager(TERMS, env, only_positive=False).compute(env, valid=torch.ones(3, dtype=torch.bool))
     env = crafted(commands=torch.zeros(2, 3, dtype=torch.float64))
     with pytest.raises(
         TypeError, match=r"Observation term 'velocity_commands' must return a 2-D torch.float32"
@@ -219,7 +219,7 @@ def test_the_managers_name_a_bad_parameter_with_its_place_too():
     # An env built without check_terms (eval, the viewer) gets the same message from its managers.
     env = crafted()
     with pytest.raises(UserInputError, match=r"Unknown parameter 'rewards.lin_vel_z.sigma'"):
-        RewardManager({"lin_vel_z": RewardTermConfig(1.0, {"sigma": 0.5})}, env)
+        RewardManager({"lin_vel_z": RewardTermConfig(1.0, {"sigma": 0.5})}, env, False)
     with pytest.raises(UserInputError, match=r"Unknown parameter 'terminations.bad_orientation.limt'"):
         TerminationManager({"bad_orientation": TerminationTermConfig({"limt": 1.0})}, env)
     with pytest.raises(
