@@ -37,7 +37,9 @@ if [[ -z "${TESTS:-}" ]]; then
     locomotion/algos/ppo.py) TESTS="tests/algos/test_ppo.py tests/train/test_bootstrap.py tests/train/test_graph_safety.py" ;;
     locomotion/algos/*) TESTS="tests/algos/test_common.py tests/algos/test_sac.py tests/algos/test_td3.py
       tests/algos/test_replay_buffer.py" ;;
-    locomotion/terrain/held_out.py) TESTS="tests/cli/test_eval_held_out.py tests/terrain" ;;
+    locomotion/terrain/held_out.py) TESTS="tests/terrain
+      tests/cli/test_eval_held_out.py::test_specs_malformed_out_of_range_or_beyond_the_heightfield_are_refused
+      tests/cli/test_eval_held_out.py::test_a_spec_fixes_its_parameters_and_keeps_the_task_s_other_ranges" ;;
     locomotion/terrain/*) TESTS="tests/terrain tests/env/test_env.py tests/env/test_observations.py" ;;
     locomotion/train/*) TESTS="tests/train" ;;
   esac

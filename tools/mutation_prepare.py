@@ -44,18 +44,26 @@ def toml_list(items: list[str]) -> str:
     return "[" + ", ".join(f'"{item}"' for item in items) + "]"
 
 
+def replace_once(text: str, pattern: str, replacement: str) -> str:
+    """`text` with the one match of `pattern` (a multi-line regex) replaced; exits if there is not one."""
+    text, count = re.subn(pattern, replacement, text, flags=re.MULTILINE | re.DOTALL)
+    if count != 1:
+        sys.exit(f"mutation_prepare.py: {count} matches of {pattern!r} in pyproject.toml, not 1")
+    return text
+
+
 def main(workdir: Path, module: str, tests: list[str]) -> None:
     pyproject = workdir / "pyproject.toml"
     text = pyproject.read_text()
-    text = re.sub(r"(?ms)^only_mutate = \[.*?^\]$", f"only_mutate = {toml_list([module])}", text)
-    text = re.sub(
-        r"(?m)^pytest_add_cli_args_test_selection = .*$",
-        f"pytest_add_cli_args_test_selection = {toml_list(tests)}",
+    text = replace_once(text, r"^only_mutate = \[.*?^\]$", f"only_mutate = {toml_list([module])}")
+    text = replace_once(
         text,
+        r"^pytest_add_cli_args_test_selection = [^\n]*$",
+        f"pytest_add_cli_args_test_selection = {toml_list(tests)}",
     )
     # every test is credited with its shared fixtures' calls (tools/mutmut_fixtures.py)
-    text = re.sub(
-        r"(?m)^pytest_add_cli_args = \[", 'pytest_add_cli_args = ["-p", "tools.mutmut_fixtures", ', text
+    text = replace_once(
+        text, r"^pytest_add_cli_args = \[", 'pytest_add_cli_args = ["-p", "tools.mutmut_fixtures", '
     )
     pyproject.write_text(text)
     source = workdir / module

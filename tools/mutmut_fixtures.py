@@ -5,7 +5,9 @@ teardown. A module- or session-scoped fixture is set up once, inside the first t
 so its calls were credited to that test alone, and a mutant in them was run against that one test
 (the terrain grid built once for tests/terrain/test_geometry.py: its mutants "survived" tests that
 fail on them). This plugin keeps the calls each fixture's setup made and adds them to every test
-that uses the fixture. tools/mutation_prepare.py loads it with `-p`.
+that uses the fixture. Fixtures are told apart by name only, so two of one name in different modules
+share their calls: a test may be run for a mutant it cannot reach (slower), never the other way.
+tools/mutation_prepare.py loads it with `-p`.
 """
 
 from __future__ import annotations

@@ -57,7 +57,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "stairs_up:step_height=0.18 (the others: the level table's easiest); repeatable",
     )
     p.add_argument(
-        "--out", type=Path, default=None, help="--terrain-matrix folder (default: eval-<task>-terrain)"
+        "--out",
+        type=Path,
+        default=None,
+        help="the --terrain-matrix folder, only with it (default: eval-<task>-terrain)",
     )
     add_eager_option(p)
     add_overrides(p)

@@ -72,14 +72,14 @@ def column_types(cfg: TerrainConfig) -> tuple[str, ...]:
     return tuple(names[int(np.searchsorted(bounds, (c + 0.5) / cfg.num_cols))] for c in range(cfg.num_cols))
 
 
-def level_params(cfg: TerrainConfig, name: str, difficulty: float) -> dict[str, float]:
-    """Tile type `name`'s checked parameters at `difficulty`, with the task's level ranges."""
+def level_params(cfg: TerrainConfig, name: str, difficulty: float, where: str = "") -> dict[str, float]:
+    """Tile type `name`'s checked parameters at `difficulty`, with the task's level ranges; errors
+    name a parameter `<where>.<param>`, by default as the task sets it (terrain.level_ranges.<name>)."""
     if name not in TILE_TYPES:
         raise unknown_name("terrain type", name, TILE_TYPES)
     ranges = cfg.level_ranges.get(name, {})
-    return check_params(
-        TILE_TYPES[name].make, tile_params(name, difficulty, ranges), f"terrain.level_ranges.{name}"
-    )
+    where = where or f"terrain.level_ranges.{name}"
+    return check_params(TILE_TYPES[name].make, tile_params(name, difficulty, ranges), where)
 
 
 def generate(cfg: TerrainConfig) -> Terrain:

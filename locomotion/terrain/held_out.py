@@ -11,7 +11,7 @@ import dataclasses
 
 from locomotion.config import TerrainConfig
 from locomotion.errors import UserInputError
-from locomotion.terrain.grid import generate
+from locomotion.terrain.grid import generate, level_params
 
 
 def held_out_terrain(cfg: TerrainConfig, spec: str) -> TerrainConfig:
@@ -38,7 +38,8 @@ def held_out_terrain(cfg: TerrainConfig, spec: str) -> TerrainConfig:
         level_ranges=cfg.level_ranges | {name: ranges},
     )
     try:
-        generate(terrain)  # checks the type, the parameters and what the heightfield can make
+        level_params(terrain, name, 0.0, where=name)  # the type and the spec's parameters, by their names
+        generate(terrain)  # and what the heightfield can make
     except UserInputError as e:
         raise UserInputError(f"--terrain {spec!r}: {e}") from None
     return terrain

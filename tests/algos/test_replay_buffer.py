@@ -46,8 +46,12 @@ def test_a_buffer_not_yet_full_samples_only_the_steps_written():
         buffer.sample(1)
     for t in range(2, 5):
         _add(buffer, t)
-    s = buffer.sample(256).obs["policy"][:, 0]
-    assert set((s % 100).tolist()) == {0.0, 1.0, 2.0}  # slots 5..7 were never written
+    batch = buffer.sample(256)
+    s = batch.obs["policy"][:, 0]
+    assert set((s % 100).tolist()) == {0.0, 1.0, 2.0}  # slots 5..7 were never written (zeros),
+    t = s % 100  # which would break these two-step windows: R = (t + 1) + γ (t + 2), s' = s + 2
+    torch.testing.assert_close(batch.rewards, (t + 1) + GAMMA * (t + 2))
+    torch.testing.assert_close(batch.next_obs["policy"][:, 0], s + 2)
 
 
 def test_n_step_returns_stop_at_the_first_done():

@@ -46,7 +46,7 @@ def test_held_out_terrains_report_success_falls_and_distance(tmp_path):
         ),
         (
             "stairs_up:riser=0.1",
-            "--terrain 'stairs_up:riser=0.1': Unknown parameter 'terrain.level_ranges.stairs_up.riser'",
+            "--terrain 'stairs_up:riser=0.1': Unknown parameter 'stairs_up.riser'. Did you mean 'stairs_up.",
         ),
         (
             "stairs_up:step_height=high",
@@ -65,8 +65,7 @@ def test_a_bad_spec_is_one_line_naming_it(spec, message):
         ("stairs_up:step_height", "--terrain 'stairs_up:step_height': 'step_height' is not PARAM=VALUE"),
         (
             "slope_up:degrees=90",
-            "--terrain 'slope_up:degrees=90': terrain.level_ranges.slope_up.degrees must be in [0, 90), "
-            "got 90.0",
+            "--terrain 'slope_up:degrees=90': slope_up.degrees must be in [0, 90), got 90.0",
         ),
         (
             "stepping_stones:gap=0.05",
@@ -83,7 +82,7 @@ def test_a_bad_spec_is_one_line_naming_it(spec, message):
         ),
     ],
 )
-def test_specs_out_of_range_or_beyond_the_heightfield_are_refused(spec, message):
+def test_specs_malformed_out_of_range_or_beyond_the_heightfield_are_refused(spec, message):
     with pytest.raises(UserInputError) as error:
         held_out_terrain(TerrainConfig(kind="grid"), spec)
     assert message in str(error.value)

@@ -12,12 +12,7 @@ from locomotion.config import bundled_tasks, for_play, load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.rotations import rotate
 
-NUM_ENVS = 4
-
-
-@pytest.fixture(scope="module")
-def go1_env() -> LocomotionEnv:
-    return LocomotionEnv(load_task("go1-flat"), NUM_ENVS, device="cpu")
+NUM_ENVS = 4  # as conftest.py's go1_env has
 
 
 @pytest.mark.parametrize("task_name", sorted(bundled_tasks()))

@@ -89,7 +89,9 @@ def test_a_reset_restarts_the_stateful_terms_of_the_reset_envs_only():
     env = crafted(
         foot_contact=torch.zeros(2, 1, dtype=torch.bool), commands=torch.tensor([[1.0, 0.0, 0.0]] * 2)
     )
-    manager = RewardManager({"feet_air_time": RewardTermConfig(1.0, {"threshold": 0.0})}, env, False)
+    manager = RewardManager(
+        {"feet_air_time": RewardTermConfig(1.0, {"threshold": 0.0})}, env, only_positive=False
+    )
     for _ in range(3):
         manager.compute(env, valid=torch.ones(2, dtype=torch.bool))
     manager.reset(torch.tensor([False, True]))
@@ -219,7 +221,7 @@ def test_the_managers_name_a_bad_parameter_with_its_place_too():
     # An env built without check_terms (eval, the viewer) gets the same message from its managers.
     env = crafted()
     with pytest.raises(UserInputError, match=r"Unknown parameter 'rewards.lin_vel_z.sigma'"):
-        RewardManager({"lin_vel_z": RewardTermConfig(1.0, {"sigma": 0.5})}, env, False)
+        RewardManager({"lin_vel_z": RewardTermConfig(1.0, {"sigma": 0.5})}, env, only_positive=False)
     with pytest.raises(UserInputError, match=r"Unknown parameter 'terminations.bad_orientation.limt'"):
         TerminationManager({"bad_orientation": TerminationTermConfig({"limt": 1.0})}, env)
     with pytest.raises(

@@ -46,7 +46,8 @@ def test_terms_are_listed_sorted_and_looked_up_by_name(bonus):
 def test_a_built_term_has_its_checked_parameters_bound(bonus):
     term = bonus.build("scaled", {"scale": 3}, None, "bonus.scaled")
     torch.testing.assert_close(term(torch.tensor(2.0)), torch.tensor(6.0))
-    assert bonus.check("scaled", {"scale": 3}, "bonus.scaled") == (scaled, {"scale": 3.0})
+    term_fn, params = bonus.check("scaled", {"scale": 3}, "bonus.scaled")
+    assert term_fn is scaled and params == {"scale": 3.0} and type(params["scale"]) is float
     with pytest.raises(UserInputError, match=r"bonus.scaled.scale must be > 0, got -1.0"):
         bonus.build("scaled", {"scale": -1}, None, "bonus.scaled")
 
