@@ -30,6 +30,16 @@ def test_draws_stay_in_range_and_standing_envs_get_zero():
     assert (vx >= 0.5).all() and (vx <= 1.0).all() and (vy.abs() <= 0.2).all() and (wz <= -0.5).all()
 
 
+def test_heading_targets_are_drawn_over_the_whole_circle():
+    commands = make(heading=True)
+    commands.resample(torch.ones(N, dtype=torch.bool))
+    heading = commands.heading_target
+    assert (heading.abs() <= math.pi).all()
+    # 256 uniform draws on (−π, π): each quarter of the circle gets about 64
+    quarters = torch.histc(heading, bins=4, min=-math.pi, max=math.pi)
+    assert (quarters > 40).all(), quarters
+
+
 def test_commands_are_resampled_when_their_time_is_up():
     commands = make(resample_s=(1.0, 1.0), standing_fraction=0.0)
     commands.resample(torch.ones(N, dtype=torch.bool))
