@@ -176,3 +176,39 @@ def test_the_terrain_curriculum_judges_the_distance_from_each_spawn_tile():
         env.origins[:, :2], torch.tensor([[4.0, 36.0], [12.0, 20.0], [20.0, 28.0], [28.0, 36.0]])
     )
     torch.testing.assert_close(env.sim.qpos[:, :2], env.origins[:, :2])
+
+
+def _small_rough_env() -> LocomotionEnv:
+    # a 2 x 2 grid, and a physics step other than build_scene's default 5 ms
+    overrides = ("terrain.num_levels=2", "terrain.num_cols=2", "terrain.max_init_level=1", "sim.dt=0.004")
+    return LocomotionEnv(load_task("go1-rough", overrides), NUM_ENVS, device="cpu")
+
+
+def test_a_terrain_task_simulates_and_records_its_heightfield(go1_env):
+    env = _small_rough_env()
+    terrain = env.sim.scene.terrain
+    assert terrain is not None and env.sim.scene.model.nhfield == 1
+    assert env.sim.scene.model.opt.timestep == pytest.approx(0.004)
+    heights, origin_and_resolution = env.terrain_record()
+    assert heights is terrain.heights and origin_and_resolution.dtype == "float32"
+    assert origin_and_resolution.tolist() == pytest.approx([*terrain.origin, terrain.resolution])
+    flat_heights, flat_origin = go1_env.terrain_record()  # a plane: empty arrays of the same kinds
+    assert flat_heights.shape == (0, 0) and flat_origin.shape == (0,)
+    assert flat_heights.dtype == flat_origin.dtype == "float32"
+
+
+def test_curriculum_state_goes_from_one_env_to_another(go1_env):
+    source, target = _small_rough_env(), _small_rough_env()
+    ranges, levels = source.commands.ranges * 0.5, torch.tensor([1, 0, 1, 0])
+    source.commands.ranges.copy_(ranges)
+    source.terrain_curriculum.level.copy_(levels)
+    state = source.curriculum_state()
+    source.commands.ranges.zero_()  # the state is a copy: what the curricula were at the call
+    source.terrain_curriculum.level.zero_()
+    assert set(state) == {"command_ranges", "terrain_levels"}
+    target.load_curriculum_state(state)
+    assert torch.equal(target.commands.ranges, ranges) and torch.equal(
+        target.terrain_curriculum.level, levels
+    )
+    flat = go1_env.curriculum_state()
+    assert set(flat) == {"command_ranges"} and flat["command_ranges"] is not go1_env.commands.ranges
