@@ -120,6 +120,19 @@ def test_faulted_world_is_reset_counted_and_never_learned_from(go1_env, fault):
     assert all(torch.isfinite(obs).all() for obs in result.obs.values())
     assert torch.isfinite(env.sim.qpos).all() and not env.sim.faults().any()
     assert env.read_log()["Perf/nan_resets"] == before + 1
+    env.step(torch.zeros(NUM_ENVS, env.num_actions))
+    assert env.read_log()["Perf/nan_resets"] == before + 1  # a count so far, not the last step's
+
+
+def test_a_reset_of_some_envs_leaves_the_others_running(go1_env):
+    env = go1_env
+    env.reset()
+    for _ in range(3):
+        env.step(torch.zeros(NUM_ENVS, env.num_actions))
+    qpos = env.sim.qpos.clone()
+    obs = env.reset(torch.tensor([True, False, False, False]))
+    assert obs is env.obs and env.episode_length.tolist() == [0, 3, 3, 3]
+    assert torch.equal(env.sim.qpos[1:], qpos[1:]) and not torch.equal(env.sim.qpos[0], qpos[0])
 
 
 def test_held_commands_stay_until_released(go1_env):
