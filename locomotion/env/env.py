@@ -106,8 +106,8 @@ class LocomotionEnv:
         return self.heightmap.sample(xy) if self.heightmap else torch.zeros_like(xy[..., 0])
 
     def terrain_record(self) -> tuple[np.ndarray, np.ndarray]:
-        """The terrain as (heights [rows, cols] m, origin [x, y] m of sample [0, 0], resolution m)
-        for rollout files; empty when flat."""
+        """The terrain for rollout files: heights [rows, cols] m, and [x, y, resolution] (float32) with
+        (x, y) the origin of sample [0, 0] in m; both empty when flat."""
         terrain = self.sim.scene.terrain
         if terrain is None:
             return np.zeros((0, 0), np.float32), np.zeros(0, np.float32)

@@ -1,4 +1,5 @@
-"""Every task steps; terminations, timeouts and faulted worlds are kept apart; play differs from train."""
+"""Every task steps; terminations, timeouts and faulted worlds are kept apart; play differs from train;
+partial resets, the terrain curriculum, a terrain task's heightfield and curriculum state."""
 
 from __future__ import annotations
 
@@ -173,12 +174,13 @@ def test_the_terrain_curriculum_judges_the_distance_from_each_spawn_tile():
         env.origins[:, :2], torch.tensor([[4.0, 28.0], [12.0, 28.0], [20.0, 28.0], [28.0, 28.0]])
     )
     # Robots 5 m, 1 m, 3 m and 4.5 m from their tile's centre, commanded 0.5, 0.5, 0 and 1 m/s for 20 s
+    # (robot 2 to turn on the spot: a yaw rate asks for no distance)
     offsets = torch.tensor([[5.0, 0.0], [0.0, 1.0], [-3.0, 0.0], [0.0, -4.5]])
     qpos = env.sim.qpos.clone()
     qpos[:, :2] = env.origins[:, :2] + offsets
     env.sim.reset(torch.ones(NUM_ENVS, dtype=torch.bool), qpos)
     env.commands.value.copy_(
-        torch.tensor([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+        torch.tensor([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
     )
     env.episode_length.fill_(100)  # the episodes ran
     env.reset()
@@ -192,16 +194,17 @@ def test_the_terrain_curriculum_judges_the_distance_from_each_spawn_tile():
 
 
 def _small_rough_env() -> LocomotionEnv:
-    # a 2 x 2 grid, and a physics step other than build_scene's default 5 ms
-    overrides = ("terrain.num_levels=2", "terrain.num_cols=2", "terrain.max_init_level=1", "sim.dt=0.004")
+    # a 2 x 2 grid, and a physics step and decimation other than the defaults (5 ms, 4)
+    grid = ("terrain.num_levels=2", "terrain.num_cols=2", "terrain.max_init_level=1")
+    overrides = (*grid, "sim.dt=0.004", "sim.decimation=2")
     return LocomotionEnv(load_task("go1-rough", overrides), NUM_ENVS, device="cpu")
 
 
-def test_a_terrain_task_simulates_and_records_its_heightfield(go1_env):
+def test_a_terrain_task_builds_its_heightfield_at_its_own_step_and_records_it(go1_env):
     env = _small_rough_env()
     terrain = env.sim.scene.terrain
     assert terrain is not None and env.sim.scene.model.nhfield == 1
-    assert env.sim.scene.model.opt.timestep == pytest.approx(0.004)
+    assert env.sim.scene.model.opt.timestep == pytest.approx(0.004) and env.sim.decimation == 2
     heights, origin_and_resolution = env.terrain_record()
     assert heights is terrain.heights and origin_and_resolution.dtype == "float32"
     assert origin_and_resolution.tolist() == pytest.approx([*terrain.origin, terrain.resolution])
@@ -212,7 +215,7 @@ def test_a_terrain_task_simulates_and_records_its_heightfield(go1_env):
 
 def test_curriculum_state_goes_from_one_env_to_another(go1_env):
     source, target = _small_rough_env(), _small_rough_env()
-    ranges, levels = source.commands.ranges * 0.5, torch.tensor([1, 0, 1, 0])
+    ranges, levels = source.commands.ranges * 0.5, 1 - target.terrain_curriculum.level  # not as it starts
     source.commands.ranges.copy_(ranges)
     source.terrain_curriculum.level.copy_(levels)
     state = source.curriculum_state()
