@@ -3,6 +3,7 @@ partial resets, the terrain curriculum, a terrain task's heightfield and curricu
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco_warp as mjw
@@ -134,6 +135,60 @@ def test_a_reset_of_some_envs_leaves_the_others_running(go1_env):
     obs = env.reset(torch.tensor([True, False, False, False]))
     assert obs is env.obs and env.episode_length.tolist() == [0, 3, 3, 3]
     assert torch.equal(env.sim.qpos[1:], qpos[1:]) and not torch.equal(env.sim.qpos[0], qpos[0])
+
+
+def test_a_new_env_is_seeded_0_and_a_new_episode_starts_a_fresh_observation_history():
+    """Built without a seed, an env draws as seed 0 and nothing is terminated before its first step.
+    With two frames of history, an env that starts an episode, by reset() or by a timeout in step(),
+    sees its first frame twice; the others go on with their last frame and the new one."""
+    env = LocomotionEnv(load_task("go1-flat", ("observations.policy.history=2",)), 2, device="cpu")
+    assert env.generator.initial_seed() == 0
+    assert env.terminated.dtype == torch.bool and env.terminated.tolist() == [False, False]
+    frame = env.observations.dims()["policy"] // 2
+
+    def last_and_newest(obs):
+        return obs["policy"][:, :frame], obs["policy"][:, frame:]
+
+    last, newest = last_and_newest(env.obs)
+    assert torch.equal(last, newest)  # construction starts every episode
+    actions = torch.zeros(2, env.num_actions)
+    env.step(actions)
+    last, newest = last_and_newest(env.reset(torch.tensor([True, False])))
+    assert torch.equal(last[0], newest[0]) and not torch.equal(last[1], newest[1])
+    env.episode_length[1] = env.max_episode_steps - 1
+    result = env.step(actions)
+    assert result.truncated.tolist() == [False, True]
+    last, newest = last_and_newest(result.obs)
+    assert torch.equal(last[1], newest[1]) and not torch.equal(last[0], newest[0])
+
+
+@pytest.mark.parametrize(
+    ("per_s", "ended", "widened"),
+    [(1.25, True, True), (1.2, True, False), (1.0, True, False), (1.25, False, False)],
+    ids=["above", "at", "below", "no-episode-ended"],
+)
+def test_the_command_curriculum_widens_vx_when_ended_episodes_track_above_the_threshold(
+    go1_env, monkeypatch, per_s, ended, widened
+):
+    """go1-flat's judge, track_lin_vel_xy, earns at most its weight 1.5 per second; at the threshold
+    0.8 the bar is 1.2 per second. Envs 0 and 1 close episodes of `per_s` each (the episode sum is
+    per_s × 20 s); when they ran no step, nothing has ended and nothing is judged."""
+    env = go1_env
+    commands = dataclasses.replace(
+        env.cfg.commands, curriculum=dataclasses.replace(env.cfg.commands.curriculum, enabled=True)
+    )
+    monkeypatch.setattr(env, "cfg", dataclasses.replace(env.cfg, commands=commands))
+    assert (env.cfg.commands.curriculum.threshold, env.cfg.rewards["track_lin_vel_xy"].weight) == (0.8, 1.5)
+    ranges = env.commands.ranges.clone()
+    env.reset()
+    env.commands.ranges[0] = torch.tensor([-1.0, 1.0])
+    judge = env.rewards.names.index("track_lin_vel_xy")
+    env.rewards.episode_sums[:2, judge] = per_s * env.cfg.episode_length_s
+    env.episode_length[:2] = 10 if ended else 0
+    env.reset(torch.tensor([True, True, False, False]))
+    expected = [-1.1, 1.1] if widened else [-1.0, 1.0]
+    torch.testing.assert_close(env.commands.ranges[0], torch.tensor(expected))
+    env.commands.ranges.copy_(ranges)
 
 
 def test_held_commands_stay_until_released(go1_env):
