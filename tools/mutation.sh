@@ -31,6 +31,7 @@ command -v "$mutmut" >/dev/null || { echo "mutation.sh: no $mutmut: pip install 
 if [[ -z "${TESTS:-}" ]]; then
   case "$module" in
     locomotion/sim/joint_targets.py) TESTS="tests/sim/test_joint_targets.py tests/env/test_observations.py" ;;
+    locomotion/env/env.py) TESTS="tests/env tests/sim/test_safety.py" ;;  # the safety filter's wiring
     locomotion/env/*) TESTS="tests/env" ;;
     locomotion/train/off_policy.py) TESTS="tests/train/test_off_policy.py tests/train/test_graph_safety.py" ;;
     locomotion/distributed.py) TESTS="tests/test_distributed.py tests/algos/test_common.py" ;;
