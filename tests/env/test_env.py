@@ -130,11 +130,17 @@ def test_a_reset_of_some_envs_leaves_the_others_running(go1_env):
     env = go1_env
     env.reset()
     for _ in range(3):
-        env.step(torch.zeros(NUM_ENVS, env.num_actions))
-    qpos = env.sim.qpos.clone()
+        env.step(torch.full((NUM_ENVS, env.num_actions), 0.1))
+    qpos, qvel = env.sim.qpos.clone(), env.sim.qvel.clone()
     obs = env.reset(torch.tensor([True, False, False, False]))
     assert obs is env.obs and env.episode_length.tolist() == [0, 3, 3, 3]
     assert torch.equal(env.sim.qpos[1:], qpos[1:]) and not torch.equal(env.sim.qpos[0], qpos[0])
+    assert torch.equal(env.sim.qvel[1:], qvel[1:])
+    # env 0 starts from rest but for the start state's base-velocity noise, uniform in ±0.3
+    base_velocity = env.sim.qvel[0, :6]
+    assert 0 < base_velocity.abs().max() <= 0.3 and env.sim.qvel[0, 6:].abs().max() < 1e-6
+    for actions in (env.actions, env.last_actions):  # its actions start again from zero
+        assert not actions[0].any() and (actions[1:] == 0.1).all()
 
 
 def test_a_new_env_is_seeded_0_and_a_new_episode_starts_a_fresh_observation_history():
@@ -144,6 +150,7 @@ def test_a_new_env_is_seeded_0_and_a_new_episode_starts_a_fresh_observation_hist
     env = LocomotionEnv(load_task("go1-flat", ("observations.policy.history=2",)), 2, device="cpu")
     assert env.generator.initial_seed() == 0
     assert env.terminated.dtype == torch.bool and env.terminated.tolist() == [False, False]
+    assert env.episode_length.dtype == env.nan_resets.dtype == torch.long  # counts
     frame = env.observations.dims()["policy"] // 2
 
     def last_and_newest(obs):
@@ -164,15 +171,16 @@ def test_a_new_env_is_seeded_0_and_a_new_episode_starts_a_fresh_observation_hist
 
 @pytest.mark.parametrize(
     ("per_s", "ended", "widened"),
-    [(1.25, True, True), (1.2, True, False), (1.0, True, False), (1.25, False, False)],
-    ids=["above", "at", "below", "no-episode-ended"],
+    [(1.25, 1, True), (1.25, 2, True), (1.2, 2, False), (1.0, 2, False), (1.25, 0, False)],
+    ids=["above-one-env", "above-two-envs", "at", "below", "no-episode-ended"],
 )
 def test_the_command_curriculum_widens_vx_when_ended_episodes_track_above_the_threshold(
     go1_env, monkeypatch, per_s, ended, widened
 ):
     """go1-flat's judge, track_lin_vel_xy, earns at most its weight 1.5 per second; at the threshold
-    0.8 the bar is 1.2 per second. Envs 0 and 1 close episodes of `per_s` each (the episode sum is
-    per_s × 20 s); when they ran no step, nothing has ended and nothing is judged."""
+    0.8 the bar is 1.2 per second. Envs 0 and 1 are reset; the first `ended` of them close episodes of
+    `per_s` (the episode sum is per_s × 20 s). With none ended, env 0's sum is there but ran no step:
+    it has not ended, and is not judged."""
     env = go1_env
     commands = dataclasses.replace(
         env.cfg.commands, curriculum=dataclasses.replace(env.cfg.commands.curriculum, enabled=True)
@@ -183,8 +191,8 @@ def test_the_command_curriculum_widens_vx_when_ended_episodes_track_above_the_th
     env.reset()
     env.commands.ranges[0] = torch.tensor([-1.0, 1.0])
     judge = env.rewards.names.index("track_lin_vel_xy")
-    env.rewards.episode_sums[:2, judge] = per_s * env.cfg.episode_length_s
-    env.episode_length[:2] = 10 if ended else 0
+    env.rewards.episode_sums[: max(ended, 1), judge] = per_s * env.cfg.episode_length_s
+    env.episode_length[:ended] = 10
     env.reset(torch.tensor([True, True, False, False]))
     expected = [-1.1, 1.1] if widened else [-1.0, 1.0]
     torch.testing.assert_close(env.commands.ranges[0], torch.tensor(expected))
@@ -262,6 +270,12 @@ def test_a_terrain_task_builds_its_heightfield_at_its_own_step_and_records_it(go
     assert env.sim.scene.model.opt.timestep == pytest.approx(0.004) and env.sim.decimation == 2
     heights, origin_and_resolution = env.terrain_record()
     assert heights is terrain.heights and origin_and_resolution.dtype == "float32"
+    # the ground under a sample point [row, col] is that sample's height: here the highest one
+    row, col = divmod(int(heights.argmax()), heights.shape[1])
+    xy = torch.tensor(
+        [terrain.origin[0] + col * terrain.resolution, terrain.origin[1] + row * terrain.resolution]
+    )
+    assert env.ground_height(xy).item() == pytest.approx(heights.max(), abs=1e-5) and heights.max() > 0.1
     assert origin_and_resolution.tolist() == pytest.approx([*terrain.origin, terrain.resolution])
     flat_heights, flat_origin = go1_env.terrain_record()  # a plane: empty arrays of the same kinds
     assert flat_heights.shape == (0, 0) and flat_origin.shape == (0,)

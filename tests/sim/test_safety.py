@@ -93,6 +93,7 @@ def test_under_random_actions_no_joint_leaves_its_range():
     worst, log = _random_walk(safety=True)
     assert worst == 0.0
     assert 0.5 < log["Safety/intervention_rate"] <= 1 and log["Safety/mean_correction"] > 0.5
+    assert log["Perf/nan_resets"] == 0  # the filter's scalars join the others
     unfiltered, log = _random_walk(safety=False, steps=100)
     assert unfiltered > 0.1 and not any(key.startswith("Safety/") for key in log)  # the test can fail
 
