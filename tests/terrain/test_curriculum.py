@@ -32,6 +32,10 @@ def test_promote_demote_and_wrap():
         9,
         4,
     ]
+    # exactly half the commanded distance is not below it: the robot stays
+    assert next_levels(
+        level[:1], torch.tensor([2.0]), torch.tensor([4.0]), 8.0, 10, random_level[:1], restart[:1]
+    ).tolist() == [3]
 
 
 def settle(num_levels: int, top_level_restart: float) -> tuple[float, float]:
@@ -75,6 +79,15 @@ def test_curriculum_off_spreads_robots_over_levels():
     curriculum.update(torch.ones(2000, dtype=torch.bool), torch.zeros(2000), torch.zeros(2000))
     shares = torch.bincount(curriculum.level, minlength=10) / 2000
     assert shares.min() > 0.07 and shares.max() < 0.13
+    # and it starts them on every level, not only up to max_init_level
+    start = TerrainCurriculum(
+        terrain,
+        TerrainConfig(curriculum=False, max_init_level=3),
+        2000,
+        "cpu",
+        torch.Generator().manual_seed(0),
+    )
+    assert start.level.min() == 0 and start.level.max() == 9
     log = curriculum.log()
     assert set(log) >= {"Curriculum/mean_level", "Curriculum/level_0", "Curriculum/level_9"}
 
@@ -126,17 +139,18 @@ def test_origins_are_the_tiles_of_each_envs_level_and_column_and_pinned_tiles_st
 
 
 def test_the_log_holds_the_mean_level_the_top_two_levels_share_and_each_levels_share():
-    terrain = generate(TerrainConfig(kind="grid", num_levels=4, num_cols=2))
+    terrain = generate(TerrainConfig(kind="grid", num_levels=5, num_cols=2))
     curriculum = TerrainCurriculum(terrain, TerrainConfig(), 4, "cpu", torch.Generator())
-    curriculum.level.copy_(torch.tensor([0, 0, 1, 3]))
+    curriculum.level.copy_(torch.tensor([0, 2, 1, 4]))
     log = {key: float(value) for key, value in curriculum.log().items()}
     assert log == {
-        "Curriculum/mean_level": 1.0,
-        "Curriculum/top_two_share": 0.25,  # levels 2 and 3
-        "Curriculum/level_0": 0.5,
+        "Curriculum/mean_level": 1.75,
+        "Curriculum/top_two_share": 0.25,  # levels 3 and 4
+        "Curriculum/level_0": 0.25,
         "Curriculum/level_1": 0.25,
-        "Curriculum/level_2": 0.0,
-        "Curriculum/level_3": 0.25,
+        "Curriculum/level_2": 0.25,
+        "Curriculum/level_3": 0.0,
+        "Curriculum/level_4": 0.25,
     }
 
 
@@ -166,10 +180,10 @@ def test_levels_are_drawn_from_the_generator_given():
     terrain = generate(TerrainConfig(kind="grid", num_levels=10, num_cols=2))
 
     def levels(seed: int) -> list[int]:
-        curriculum = TerrainCurriculum(
-            terrain, TerrainConfig(), 64, "cpu", torch.Generator().manual_seed(seed)
-        )
+        cfg = TerrainConfig(top_level_restart=0.5)
+        curriculum = TerrainCurriculum(terrain, cfg, 64, "cpu", torch.Generator().manual_seed(seed))
         torch.rand(100)  # the global generator moves on in between: it must not matter
+        curriculum.level.fill_(9)  # every robot solves the top level: whether it restarts is drawn
         curriculum.update(torch.ones(64, dtype=torch.bool), torch.full((64,), 10.0), torch.zeros(64))
         return curriculum.level.tolist()
 
