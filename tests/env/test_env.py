@@ -153,50 +153,51 @@ def test_a_new_env_is_seeded_0_and_a_new_episode_starts_a_fresh_observation_hist
     assert env.episode_length.dtype == env.nan_resets.dtype == torch.long  # counts
     frame = env.observations.dims()["policy"] // 2
 
-    def last_and_newest(obs):
+    def previous_and_newest(obs):
         return obs["policy"][:, :frame], obs["policy"][:, frame:]
 
-    last, newest = last_and_newest(env.obs)
-    assert torch.equal(last, newest)  # construction starts every episode
+    previous, newest = previous_and_newest(env.obs)
+    assert torch.equal(previous, newest)  # construction starts every episode
     actions = torch.zeros(2, env.num_actions)
     env.step(actions)
-    last, newest = last_and_newest(env.reset(torch.tensor([True, False])))
-    assert torch.equal(last[0], newest[0]) and not torch.equal(last[1], newest[1])
+    previous, newest = previous_and_newest(env.reset(torch.tensor([True, False])))
+    assert torch.equal(previous[0], newest[0]) and not torch.equal(previous[1], newest[1])
     env.episode_length[1] = env.max_episode_steps - 1
     result = env.step(actions)
     assert result.truncated.tolist() == [False, True]
-    last, newest = last_and_newest(result.obs)
-    assert torch.equal(last[1], newest[1]) and not torch.equal(last[0], newest[0])
+    previous, newest = previous_and_newest(result.obs)
+    assert torch.equal(previous[1], newest[1]) and not torch.equal(previous[0], newest[0])
 
 
 @pytest.mark.parametrize(
     ("per_s", "ended", "widened"),
-    [(1.25, 1, True), (1.25, 2, True), (1.2, 2, False), (1.0, 2, False), (1.25, 0, False)],
+    [(0.8, 1, True), (0.8, 2, True), (0.75, 2, False), (0.7, 2, False), (0.8, 0, False)],
     ids=["above-one-env", "above-two-envs", "at", "below", "no-episode-ended"],
 )
 def test_the_command_curriculum_widens_vx_when_ended_episodes_track_above_the_threshold(
     go1_env, monkeypatch, per_s, ended, widened
 ):
-    """go1-flat's judge, track_lin_vel_xy, earns at most its weight 1.5 per second; at the threshold
-    0.8 the bar is 1.2 per second. Envs 0 and 1 are reset; the first `ended` of them close episodes of
-    `per_s` (the episode sum is per_s × 20 s). With none ended, env 0's sum is there but ran no step:
-    it has not ended, and is not judged."""
+    """go1-flat's judge, track_lin_vel_xy, earns at most its weight 1.5 per second; at a threshold of
+    0.5 the bar is 0.75 per second (exact in float32, as is the case at the bar). Envs 0 and 1 are
+    reset; the first `ended` of them close episodes of `per_s` (the episode sum is per_s × 20 s).
+    With none ended, env 0's sum is there but ran no step: it has not ended, and is not judged."""
     env = go1_env
-    commands = dataclasses.replace(
-        env.cfg.commands, curriculum=dataclasses.replace(env.cfg.commands.curriculum, enabled=True)
-    )
+    curriculum = dataclasses.replace(env.cfg.commands.curriculum, enabled=True, threshold=0.5)
+    commands = dataclasses.replace(env.cfg.commands, curriculum=curriculum)
     monkeypatch.setattr(env, "cfg", dataclasses.replace(env.cfg, commands=commands))
-    assert (env.cfg.commands.curriculum.threshold, env.cfg.rewards["track_lin_vel_xy"].weight) == (0.8, 1.5)
+    assert env.cfg.rewards["track_lin_vel_xy"].weight == 1.5
     ranges = env.commands.ranges.clone()
-    env.reset()
-    env.commands.ranges[0] = torch.tensor([-1.0, 1.0])
-    judge = env.rewards.names.index("track_lin_vel_xy")
-    env.rewards.episode_sums[: max(ended, 1), judge] = per_s * env.cfg.episode_length_s
-    env.episode_length[:ended] = 10
-    env.reset(torch.tensor([True, True, False, False]))
-    expected = [-1.1, 1.1] if widened else [-1.0, 1.0]
-    torch.testing.assert_close(env.commands.ranges[0], torch.tensor(expected))
-    env.commands.ranges.copy_(ranges)
+    try:
+        env.reset()
+        env.commands.ranges[0] = torch.tensor([-1.0, 1.0])
+        judge = env.rewards.names.index("track_lin_vel_xy")
+        env.rewards.episode_sums[: max(ended, 1), judge] = per_s * env.cfg.episode_length_s
+        env.episode_length[:ended] = 10
+        env.reset(torch.tensor([True, True, False, False]))
+        expected = [-1.1, 1.1] if widened else [-1.0, 1.0]
+        torch.testing.assert_close(env.commands.ranges[0], torch.tensor(expected))
+    finally:
+        env.commands.ranges.copy_(ranges)
 
 
 def test_held_commands_stay_until_released(go1_env):
