@@ -24,6 +24,7 @@ from locomotion.env.managers import (
     _check_output,
     check_terms,
 )
+from locomotion.env.terminations import TERMINATIONS
 from locomotion.errors import UserInputError
 
 
@@ -148,6 +149,32 @@ def test_terminations_or_their_terms_and_remember_which_fired():
     # Closing envs 0 and 2 counts env 0's fall once; env 1's stays until its episode closes.
     assert manager.reset(torch.tensor([True, False, True])).tolist() == [1, 0]
     assert manager.last.tolist() == [[False, False], [False, True], [False, False]]
+
+
+class StepsOver:
+    """A stateful termination term for the test below: fires once an env has run `limit` steps; it
+    is built with the env and counts steps per env."""
+
+    def __init__(self, env, *, limit: int):
+        self.steps = torch.zeros(env.num_envs, dtype=torch.long, device=env.device)
+        self.limit = limit
+
+    def __call__(self, env):
+        self.steps += 1
+        return self.steps > self.limit
+
+    def reset(self, mask):
+        self.steps.masked_fill_(mask, 0)
+
+
+def test_stateful_termination_terms_are_built_with_the_env_and_reset_for_the_reset_envs(monkeypatch):
+    monkeypatch.setitem(TERMINATIONS._terms, "steps_over", StepsOver)
+    env = crafted(2)
+    manager = TerminationManager({"steps_over": TerminationTermConfig({"limit": 2})}, env)
+    for _ in range(2):
+        assert manager.compute(env).tolist() == [False, False]
+    manager.reset(torch.tensor([False, True]))  # env 1 starts counting again
+    assert manager.compute(env).tolist() == [True, False]
 
 
 def test_a_term_of_the_wrong_type_or_size_is_named_on_its_first_call():
