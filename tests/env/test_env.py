@@ -178,9 +178,10 @@ def test_the_command_curriculum_widens_vx_when_ended_episodes_track_above_the_th
     go1_env, monkeypatch, per_s, ended, widened
 ):
     """go1-flat's judge, track_lin_vel_xy, earns at most its weight 1.5 per second; at a threshold of
-    0.5 the bar is 0.75 per second (exact in float32, as is the case at the bar). Envs 0 and 1 are
-    reset; the first `ended` of them close episodes of `per_s` (the episode sum is per_s × 20 s).
-    With none ended, env 0's sum is there but ran no step: it has not ended, and is not judged."""
+    0.5 the bar is 0.75 per second. 0.75 and the sums of the case at the bar (15, 30, 1.5) are exact
+    in float32, so that case lands on the bar exactly. Envs 0 and 1 are reset; the first `ended` of
+    them close episodes of `per_s` (the episode sum is per_s × 20 s). With none ended, env 0's sum is
+    there but ran no step: it has not ended, and is not judged."""
     env = go1_env
     curriculum = dataclasses.replace(env.cfg.commands.curriculum, enabled=True, threshold=0.5)
     commands = dataclasses.replace(env.cfg.commands, curriculum=curriculum)

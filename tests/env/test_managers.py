@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 from types import SimpleNamespace
+from typing import Annotated
 
 import pytest
 import torch
@@ -26,6 +27,7 @@ from locomotion.env.managers import (
 )
 from locomotion.env.terminations import TERMINATIONS
 from locomotion.errors import UserInputError
+from locomotion.ranges import NON_NEGATIVE
 
 
 def crafted(n: int = 2, **state) -> SimpleNamespace:
@@ -155,7 +157,7 @@ class StepsOver:
     """A stateful termination term for the test below: fires once an env has run `limit` steps; it
     is built with the env and counts steps per env."""
 
-    def __init__(self, env, *, limit: int):
+    def __init__(self, env, *, limit: Annotated[int, NON_NEGATIVE]):
         self.steps = torch.zeros(env.num_envs, dtype=torch.long, device=env.device)
         self.limit = limit
 
