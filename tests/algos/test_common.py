@@ -1,4 +1,5 @@
-"""Shared pieces: the normalizer, the Polyak update, the critics' loss, bf16 autocast on the CPU."""
+"""Shared pieces: the normalizer, the Polyak update, the critics' loss, bf16 autocast, compile, the
+networks' device and the play actor."""
 
 from __future__ import annotations
 
@@ -35,6 +36,15 @@ def test_normalizer_statistics_equal_those_of_all_samples_at_once():
     torch.testing.assert_close(normalizer(data), expected)
 
 
+def test_the_normalizer_still_counts_single_samples_after_2_to_the_24():
+    # 4096 envs pass 2²⁴ samples within an hour; a float32 count would stop at 2²⁴ (2²⁴ + 1 is not a
+    # float32), and the batch's share w = n / (count + n) would go on shrinking by nothing
+    normalizer = Normalizer(1)
+    normalizer.count.fill_(2**24)
+    normalizer.update(torch.ones(1, 1))
+    assert normalizer.count.item() == 2**24 + 1
+
+
 def test_polyak_averages_parameters_and_copies_buffers():
     online, target = nn.Linear(1, 1), nn.Linear(1, 1)
     for module, value in ((online, 1.0), (target, 0.0)):
@@ -47,6 +57,9 @@ def test_polyak_averages_parameters_and_copies_buffers():
     assert target.weight.item() == pytest.approx(0.1 + 0.9 * 0.1)  # θ' ← τθ + (1 − τ)θ'
     assert target.statistic.item() == 1.0
     assert online.weight.item() == 1.0
+    online.register_buffer("extra", torch.tensor(1.0))  # not the same network any more
+    with pytest.raises(ValueError):
+        polyak_update(online, target, tau=0.1)
 
 
 def test_critic_loss_sums_both_critics_mean_squared_errors():
@@ -193,3 +206,60 @@ def test_gradients_are_clipped_to_max_grad_norm(batch):
     algo.update(batch)
     norm = torch.cat([p.grad.flatten() for p in algo.critic.parameters()]).norm()
     assert norm.item() == pytest.approx(1e-3, rel=1e-3)  # the unclipped norm is far larger
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_target_networks_take_no_gradient(name):
+    algo = ALGORITHMS[name].load()(CONFIGS[name](**TINY), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    for _, target in algo.targets():
+        assert not any(p.requires_grad for p in target.parameters())
+    for online, _ in algo.targets():
+        assert all(p.requires_grad for p in online.parameters())
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_every_network_and_statistic_is_made_on_the_device_asked_for(name):
+    # PyTorch's meta device holds shapes only: a tensor made without the device lands on the CPU
+    algo = ALGORITHMS[name].load()(CONFIGS[name](**TINY), OBS_DIMS, NUM_ACTIONS, 4, "critic", "meta")
+    tensors = [t for module in algo.checkpointed_modules() for t in (*module.parameters(), *module.buffers())]
+    assert tensors and {t.device.type for t in tensors} == {"meta"}
+
+
+@pytest.mark.filterwarnings("ignore:CUDA is not available")  # the autocast disables itself here
+def test_bf16_autocast_is_bfloat16_on_cuda_too():
+    algo = ALGORITHMS["td3"].load()(TD3Config(**TINY, bf16=True), OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo.device = "cuda"  # only the autocast's settings are read: torch's own CUDA default is float16
+    assert algo.autocast().fast_dtype == torch.bfloat16
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_compile_compiles_both_losses_and_the_update_runs_them(name, batch, monkeypatch):
+    calls: list[str] = []
+
+    def compile_(fn):  # a stand-in of torch.compile that records what it compiled and each call
+        def compiled(*args, **kwargs):
+            calls.append(fn.__name__)
+            return fn(*args, **kwargs)
+
+        return compiled
+
+    monkeypatch.setattr(torch, "compile", compile_)
+    config = CONFIGS[name](**TINY, compile=True, **({"policy_delay": 1} if name == "td3" else {}))
+    algo = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo.update(batch)
+    assert calls == ["compute_critic_loss", "compute_actor_loss"]
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_play_loads_the_trained_actor_whole(name, batch):
+    config = CONFIGS[name](**TINY, action_bound=2.0)
+    algo = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    algo.observe(batch.obs)  # normalizer statistics away from their start
+    algo.update(batch)
+    weights = algo.actor.state_dict()
+    play = type(algo).play_actor(None, config, batch.obs, NUM_ACTIONS, weights)
+    obs = batch.obs["policy"]
+    with torch.no_grad():
+        torch.testing.assert_close(play(batch.obs), algo.actor(obs), rtol=0, atol=0)
+    with pytest.raises(RuntimeError, match="Missing key"):
+        type(algo).play_actor(None, config, batch.obs, NUM_ACTIONS, {})
