@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from locomotion.train.logger import read_metrics
 from tests.conftest import run_cli
 
 WORKER = Path(__file__).with_name("distributed_worker.py")
@@ -31,7 +32,8 @@ def test_parameters_stay_identical_across_ranks(algo, tmp_path):
     steps = {"ppo": 8, "td3": 4}[algo]
     count = rank0["obs_normalizer.count" if algo == "ppo" else "normalizer.count"]
     assert int(count) == 2 * steps * 4 * 2
-    assert (tmp_path / "run" / "metrics.csv").exists()  # rank 0 logged
+    logged = read_metrics(tmp_path / "run")["Perf/nan_resets"]
+    assert [iteration for iteration, _, _ in logged] == [0, 1]  # rank 0 alone logged, once an iteration
 
 
 def test_torchrun_train_writes_one_run(tmp_path):

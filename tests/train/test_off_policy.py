@@ -1,10 +1,14 @@
 """The off-policy loop end to end: 2-iteration CPU runs of SAC and TD3 whose checkpoints play, eval
-and export accept; resume, the time budget, a diverged learner and bad values."""
+and export accept; resume, the time budget, a diverged learner and bad values. And the runner in
+process: what it saves, logs, counts and prints, a requested stop, the critic's group."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import signal
+import time
+import types
 
 import numpy as np
 import onnx
@@ -19,7 +23,10 @@ from locomotion.env.env import LocomotionEnv
 from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.policy import build_actor
 from locomotion.rollout import Rollout
+from locomotion.train import off_policy
 from locomotion.train.checkpoint import checkpoint_meta, load_checkpoint
+from locomotion.train.interrupt import Interrupt, Interrupted
+from locomotion.train.logger import RunWriter, read_metrics
 from locomotion.train.off_policy import Means, OffPolicyRunner
 from locomotion.train.runner import TrainRequest, train
 from tests.conftest import actions_from_weights, assert_runner_matches_env, run_cli
@@ -221,7 +228,7 @@ def test_an_unknown_algorithm_is_named(td3_env, tmp_path):
 
 def test_a_checkpoint_of_another_algorithm_does_not_resume(td3_env, tmp_path):
     runner = OffPolicyRunner(td3_env, "td3", tmp_path, None, checkpoint_meta(td3_env, "td3"))
-    with pytest.raises(UserInputError, match="holds a 'sac' policy, not TD3"):
+    with pytest.raises(UserInputError, match=r"model_0\.pt holds a 'sac' policy, not TD3"):
         runner.restore({"meta": checkpoint_meta(td3_env, "sac"), "iter": 0}, tmp_path / "model_0.pt")
 
 
@@ -250,3 +257,140 @@ def test_means_weigh_each_value_by_its_samples_and_drop_keys_without_any():
     means.add({"Train/mean_reward": torch.tensor(2.0)}, count=torch.tensor(1))
     means.add({"Train/mean_episode_length": torch.tensor(0.0)}, count=torch.tensor(0))  # none ended
     assert means.result() == {"Loss/critic": 3.0, "Perf/nan_resets": 3.0, "Train/mean_reward": 4.0}
+
+
+@pytest.fixture
+def recording_writer(monkeypatch):
+    """The run's writer, recording the purge step it was made with, the checkpoints it was told of
+    and its stops."""
+    record = types.SimpleNamespace(made=[], saved=[], stops=0)
+
+    class RecordingWriter(RunWriter):
+        def __init__(self, log_dir: str, purge_step: int | None = None):
+            super().__init__(log_dir, purge_step)
+            record.made.append(purge_step)
+
+        def save_model(self, model_path: str, it: int) -> None:
+            record.saved.append((model_path, it))
+            super().save_model(model_path, it)
+
+        def stop(self) -> None:
+            record.stops += 1
+            super().stop()
+
+    monkeypatch.setattr(off_policy, "RunWriter", RecordingWriter)
+    return record
+
+
+def td3_runner(env, run_dir, **changes) -> OffPolicyRunner:
+    runner = OffPolicyRunner(env, "td3", run_dir, None, checkpoint_meta(env, "td3"))
+    runner.cfg = dataclasses.replace(runner.cfg, **changes)
+    return runner
+
+
+def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
+    td3_env, tmp_path, recording_writer, monkeypatch
+):
+    runner = td3_runner(td3_env, tmp_path, save_interval=2)
+    # the env moves on after the runner was made, as a resume's reset does
+    td3_env.step(torch.zeros(td3_env.num_envs, td3_env.num_actions))
+    td3_env.episode_length.zero_()  # no episode ends within these 16 steps
+    at_start = td3_env.obs.clone()
+    observed = []
+    observe = runner.algo.observe
+    monkeypatch.setattr(runner.algo, "observe", lambda obs: (observed.append(obs.clone()), observe(obs)))
+    runner.purge_logs_from(2)
+    runner.learn(4)
+    torch.testing.assert_close(observed[0].to_dict(), at_start.to_dict())  # the first step acts on them
+    assert sorted(p.name for p in tmp_path.glob("model_*.pt")) == ["model_0.pt", "model_2.pt", "model_3.pt"]
+    assert recording_writer.saved == [(str(tmp_path / f"model_{i}.pt"), i) for i in (0, 2, 3)]
+    assert recording_writer.made == [2] and recording_writer.stops == 1 and runner.writer is None
+    checkpoint = load_checkpoint(tmp_path / "model_3.pt")
+    assert checkpoint["iter"] == 3 and set(checkpoint["curricula"]) == set(td3_env.curriculum_state())
+    # 4 iterations of 4 steps: every step stored and counted, 4 updates each (learning_starts = 3)
+    assert runner.buffer.steps == 16 and runner.algo.updates == 16
+    assert (td3_env.episode_length == 16).all()  # not spread out at random: not asked for
+    assert (runner.algo.noise_std > 0).all()  # every env drew its exploration at the first step
+    torch.testing.assert_close(runner.obs.to_dict(), td3_env.obs.to_dict())  # the actor read the last obs
+    metrics = {tag: [value for _, _, value in rows] for tag, rows in read_metrics(tmp_path).items()}
+    assert [it for it, _, _ in read_metrics(tmp_path)["Loss/critic"]] == [0, 1, 2, 3]
+    for i in range(4):
+        seconds = metrics["Perf/collection_time"][i] + metrics["Perf/learning_time"][i]
+        assert 0 < metrics["Perf/collection_time"][i] < 60 and 0 < metrics["Perf/learning_time"][i] < 60
+        assert metrics["Perf/steps_per_s"][i] * seconds == pytest.approx(4 * 8, rel=1e-4)
+        assert metrics["Perf/updates_per_s"][i] * seconds == pytest.approx(4, rel=1e-4)
+
+
+def test_updates_start_once_the_buffer_holds_learning_starts_steps(td3_env, tmp_path):
+    runner = td3_runner(td3_env, tmp_path, learning_starts=5)
+    runner.learn(1)  # 4 steps stored: none yet
+    assert runner.algo.updates == 0 and "Loss/critic" not in read_metrics(tmp_path)
+    runner = td3_runner(td3_env, tmp_path / "at", learning_starts=4)
+    runner.learn(1)  # 4 of 4: it learns
+    assert runner.algo.updates == 4
+
+
+def test_episodes_that_end_are_logged_with_their_return(td3_env, tmp_path):
+    td3_env.episode_length.fill_(td3_env.max_episode_steps - 2)  # every episode times out at step 2
+    runner = td3_runner(td3_env, tmp_path)
+    runner.learn(1)
+    metrics = read_metrics(tmp_path)
+    assert [value for _, _, value in metrics["Train/mean_episode_length"]] == [2.0]
+    assert "Train/mean_reward" in metrics
+
+
+def test_a_requested_stop_checkpoints_that_iteration_and_raises(td3_env, tmp_path):
+    stop = Interrupt()
+    stop.signum = signal.SIGTERM  # as the handler records a signal
+    runner = OffPolicyRunner(td3_env, "td3", tmp_path, None, checkpoint_meta(td3_env, "td3"), interrupt=stop)
+    runner.current_learning_iteration = 1  # as after a resume: iteration 1 is no save interval's
+    with pytest.raises(Interrupted) as raised:
+        runner.learn(5)
+    assert (raised.value.iteration, raised.value.signum) == (1, signal.SIGTERM)
+    assert [p.name for p in tmp_path.glob("model_*.pt")] == ["model_1.pt"]
+
+
+def test_at_the_deadline_it_saves_that_iteration_and_stops(td3_env, tmp_path):
+    runner = OffPolicyRunner(td3_env, "td3", tmp_path, time.monotonic(), checkpoint_meta(td3_env, "td3"))
+    runner.current_learning_iteration = 1
+    runner.learn(5)
+    assert [p.name for p in tmp_path.glob("model_*.pt")] == ["model_1.pt"]
+
+
+def test_the_critics_read_the_critic_group_or_else_the_policy_group(td3_env, tmp_path):
+    runner = OffPolicyRunner(td3_env, "td3", tmp_path, None, {})
+    assert runner.algo.critic_group == "critic"
+    assert runner.algo.critic.normalizer.mean.shape == td3_env.obs["critic"].shape[1:]
+    task = td3_env.cfg
+    policy_only = dataclasses.replace(task, observations={"policy": task.observations["policy"]})
+    env = LocomotionEnv(policy_only, 2, device="cpu")
+    runner = OffPolicyRunner(env, "td3", tmp_path, None, {})
+    assert runner.algo.critic_group == "policy"
+    assert runner.algo.critic.normalizer.mean.shape == env.obs["policy"].shape[1:]
+
+
+def test_progress_prints_a_line_every_10_s_and_after_the_first_and_last_iterations(
+    td3_env, tmp_path, monkeypatch
+):
+    clock = [100.0]
+    monkeypatch.setattr(off_policy, "time", types.SimpleNamespace(monotonic=lambda: clock[0]))
+    printed: list[tuple[str, dict]] = []
+    monkeypatch.setattr("builtins.print", lambda line, **kwargs: printed.append((line, kwargs)))
+    runner = OffPolicyRunner(td3_env, "td3", tmp_path, None, {})
+    scalars = {"Perf/steps_per_s": 123456.0, "Perf/updates_per_s": 678.0, "Train/mean_reward": 1.5}
+    for now, it in ((100.0, 0), (109.9, 1), (110.0, 2), (115.0, 3)):
+        clock[0] = now
+        runner._progress(it, 0, 4, scalars)
+    clock[0] = 116.0
+    runner._progress(4, 0, 4, {"Perf/steps_per_s": 2000.0, "Perf/updates_per_s": 5.0})
+    runner.deadline = 1.0  # a time budget: the iteration alone, the last is not known
+    clock[0] = 200.0
+    runner._progress(7, 0, 9, scalars)
+    lines = [line for line, _ in printed]
+    assert lines == [
+        "[go1-flat td3] it 1/5    123.5k steps/s     678 updates/s  reward     1.50",
+        "[go1-flat td3] it 3/5    123.5k steps/s     678 updates/s  reward     1.50",
+        "[go1-flat td3] it 5/5      2.0k steps/s       5 updates/s  reward        -",
+        "[go1-flat td3] it 7    123.5k steps/s     678 updates/s  reward     1.50",
+    ]
+    assert all(kwargs == {"flush": True} for _, kwargs in printed)  # a piped log shows each line as it comes
