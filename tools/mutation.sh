@@ -34,6 +34,7 @@ if [[ -z "${TESTS:-}" ]]; then
     locomotion/env/env.py) TESTS="tests/env tests/sim/test_safety.py" ;;  # the safety filter's wiring
     locomotion/env/*) TESTS="tests/env" ;;
     locomotion/train/off_policy.py) TESTS="tests/train/test_off_policy.py tests/train/test_graph_safety.py" ;;
+    locomotion/train/on_policy.py) TESTS="tests/train/test_on_policy.py tests/train/test_graph_safety.py" ;;
     locomotion/distributed.py) TESTS="tests/test_distributed.py tests/algos/test_common.py" ;;
     locomotion/algos/ppo.py) TESTS="tests/algos/test_ppo.py tests/train/test_bootstrap.py tests/train/test_graph_safety.py" ;;
     locomotion/algos/*) TESTS="tests/algos/test_common.py tests/algos/test_sac.py tests/algos/test_td3.py

@@ -1,0 +1,128 @@
+"""PPO's loop in process: what it saves and tells the writer, what it logs each iteration, the
+observations its first step acts on, episode lengths spread only when asked, and the stops on
+non-finite env output and on the time budget."""
+
+from __future__ import annotations
+
+import types
+
+import pytest
+import torch
+
+from locomotion.config import load_task
+from locomotion.env.env import LocomotionEnv
+from locomotion.train.checkpoint import load_checkpoint
+from locomotion.train.logger import BudgetReached, RunWriter, read_metrics
+from locomotion.train.on_policy import OnPolicyRunner
+from locomotion.train.vecenv import RslRlVecEnv
+
+NUM_ENVS, STEPS = 8, 4
+SMALL = (
+    f"algo.ppo.num_steps_per_env={STEPS}",
+    "algo.ppo.save_interval=2",
+    "algo.ppo.actor_hidden_dims=[16]",
+    "algo.ppo.critic_hidden_dims=[16]",
+    "algo.ppo.num_learning_epochs=1",
+    "algo.ppo.num_mini_batches=1",
+)
+
+
+@pytest.fixture(scope="module")
+def ppo_env():
+    return LocomotionEnv(load_task("go1-flat", SMALL), NUM_ENVS, device="cpu")
+
+
+@pytest.fixture
+def recording_writer(monkeypatch):
+    """Every RunWriter's purge step, the checkpoints it was told of and its stops."""
+    record = types.SimpleNamespace(made=[], saved=[], stops=0)
+    make, save_model, stop = RunWriter.__init__, RunWriter.save_model, RunWriter.stop
+
+    def made(self, log_dir, purge_step=None):
+        record.made.append(purge_step)
+        make(self, log_dir, purge_step)
+
+    def saved(self, model_path, it):
+        record.saved.append((model_path, it))
+        save_model(self, model_path, it)
+
+    def stopped(self):
+        record.stops += 1
+        stop(self)
+
+    monkeypatch.setattr(RunWriter, "__init__", made)
+    monkeypatch.setattr(RunWriter, "save_model", saved)
+    monkeypatch.setattr(RunWriter, "stop", stopped)
+    return record
+
+
+def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
+    ppo_env, tmp_path, recording_writer, monkeypatch, capsys
+):
+    runner = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
+    assert capsys.readouterr().out == ""  # not rsl_rl's print of both networks
+    # the env moves on after the runner was made, as a resume's reset does
+    ppo_env.step(torch.zeros(NUM_ENVS, ppo_env.num_actions))
+    ppo_env.episode_length.zero_()  # no episode ends within these 16 steps
+    at_start = ppo_env.obs.clone()
+    acted_on = []
+    act = runner.alg.act
+    monkeypatch.setattr(runner.alg, "act", lambda obs: (acted_on.append(obs.clone()), act(obs))[1])
+    runner.purge_logs_from(2)
+    runner.learn(4)
+    torch.testing.assert_close(acted_on[0].to_dict(), at_start.to_dict())
+    assert len(acted_on) == 4 * STEPS
+    assert sorted(p.name for p in tmp_path.glob("model_*.pt")) == ["model_0.pt", "model_2.pt", "model_3.pt"]
+    assert recording_writer.saved == [(str(tmp_path / f"model_{i}.pt"), i) for i in (0, 2, 3)]
+    assert recording_writer.made == [2] and recording_writer.stops == 1
+    assert not (tmp_path / "git").exists()  # rsl_rl's diff of the checkout only when asked for
+    checkpoint = load_checkpoint(tmp_path / "model_3.pt")
+    assert checkpoint["iter"] == 3 == runner.current_learning_iteration
+    assert checkpoint["meta"].algo == "ppo"
+    assert set(checkpoint["curricula"]) == set(ppo_env.curriculum_state())
+    assert (ppo_env.episode_length == 4 * STEPS).all()  # not spread out at random: not asked for
+    torch.testing.assert_close(runner.obs.to_dict(), ppo_env.obs.to_dict())  # the policy read the last obs
+    metrics = {tag: [value for _, _, value in rows] for tag, rows in read_metrics(tmp_path).items()}
+    assert [it for it, _, _ in read_metrics(tmp_path)["Perf/steps_per_s"]] == [0, 1, 2, 3]
+    for i in range(4):
+        collection, learning = metrics["Perf/collection_time"][i], metrics["Perf/learning_time"][i]
+        assert 0 < collection < 60 and 0 < learning < 60
+        assert metrics["Perf/steps_per_s"][i] * (collection + learning) == pytest.approx(
+            STEPS * NUM_ENVS, rel=1e-4
+        )
+        assert metrics["Perf/collection_steps_per_s"][i] * collection == pytest.approx(
+            STEPS * NUM_ENVS, rel=1e-4
+        )
+
+
+def test_asked_for_it_the_loop_spreads_the_episode_lengths_over_the_time_limit(ppo_env, tmp_path):
+    runner = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
+    ppo_env.episode_length.zero_()
+    torch.manual_seed(0)
+    runner.learn(1, init_at_random_ep_len=True)
+    lengths = ppo_env.episode_length
+    assert len(set(lengths.tolist())) > NUM_ENVS // 2 and lengths.max() > STEPS
+
+
+def test_non_finite_rewards_stop_the_run_before_it_logs_or_saves(ppo_env, tmp_path, monkeypatch):
+    env = RslRlVecEnv(ppo_env)
+    runner = OnPolicyRunner(env, tmp_path, "cpu", deadline=None)
+    step = env.step
+
+    def nan_rewards(actions):
+        obs, rewards, dones, extras = step(actions)
+        return obs, torch.full_like(rewards, float("nan")), dones, extras
+
+    monkeypatch.setattr(env, "step", nan_rewards)
+    with pytest.raises(RuntimeError, match="non-finite observations or rewards at iteration 0"):
+        runner.learn(2)
+    assert not list(tmp_path.glob("model_*.pt")) and read_metrics(tmp_path) == {}
+
+
+def test_at_the_deadline_the_loop_raises_after_that_iteration(ppo_env, tmp_path):
+    runner = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=0.0)  # long past
+    runner.current_learning_iteration = 1  # as after a resume: iteration 1 is no save interval's
+    with pytest.raises(BudgetReached) as raised:
+        runner.learn(5)
+    assert raised.value.iteration == 1  # the runner (`train`) checkpoints it
+    assert runner.current_learning_iteration == 1
