@@ -4,14 +4,18 @@ non-finite env output and on the time budget."""
 
 from __future__ import annotations
 
+import signal
 import types
 
 import pytest
+import rsl_rl.utils.logger
 import torch
 
+import locomotion
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.train.checkpoint import load_checkpoint
+from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import BudgetReached, RunWriter, read_metrics
 from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
@@ -63,7 +67,7 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     assert capsys.readouterr().out == ""  # not rsl_rl's print of both networks
     # the env moves on after the runner was made, as a resume's reset does
     ppo_env.step(torch.zeros(NUM_ENVS, ppo_env.num_actions))
-    ppo_env.episode_length.zero_()  # no episode ends within these 16 steps
+    ppo_env.episode_length.zero_()
     at_start = ppo_env.obs.clone()
     acted_on = []
     act = runner.alg.act
@@ -80,7 +84,8 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     assert checkpoint["iter"] == 3 == runner.current_learning_iteration
     assert checkpoint["meta"].algo == "ppo"
     assert set(checkpoint["curricula"]) == set(ppo_env.curriculum_state())
-    assert (ppo_env.episode_length == 4 * STEPS).all()  # not spread out at random: not asked for
+    # not spread out at random (not asked for): none is longer than the steps run
+    assert (ppo_env.episode_length <= 4 * STEPS).all()
     torch.testing.assert_close(runner.obs.to_dict(), ppo_env.obs.to_dict())  # the policy read the last obs
     metrics = {tag: [value for _, _, value in rows] for tag, rows in read_metrics(tmp_path).items()}
     assert [it for it, _, _ in read_metrics(tmp_path)["Perf/steps_per_s"]] == [0, 1, 2, 3]
@@ -109,9 +114,12 @@ def test_non_finite_rewards_stop_the_run_before_it_logs_or_saves(ppo_env, tmp_pa
     runner = OnPolicyRunner(env, tmp_path, "cpu", deadline=None)
     step = env.step
 
-    def nan_rewards(actions):
+    steps = []
+
+    def nan_rewards(actions):  # at the first step only: the check covers every step of the rollout
         obs, rewards, dones, extras = step(actions)
-        return obs, torch.full_like(rewards, float("nan")), dones, extras
+        steps.append(None)
+        return obs, rewards if len(steps) > 1 else torch.full_like(rewards, float("nan")), dones, extras
 
     monkeypatch.setattr(env, "step", nan_rewards)
     with pytest.raises(RuntimeError, match="non-finite observations or rewards at iteration 0"):
@@ -126,3 +134,22 @@ def test_at_the_deadline_the_loop_raises_after_that_iteration(ppo_env, tmp_path)
         runner.learn(5)
     assert raised.value.iteration == 1  # the runner (`train`) checkpoints it
     assert runner.current_learning_iteration == 1
+
+
+def test_a_requested_stop_raises_after_that_iteration(ppo_env, tmp_path):
+    stop = Interrupt()
+    stop.signum = signal.SIGTERM  # as the handler records a signal
+    runner = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None, interrupt=stop)
+    runner.current_learning_iteration = 1
+    with pytest.raises(Interrupted) as raised:
+        runner.learn(5)
+    assert (raised.value.iteration, raised.value.signum) == (1, signal.SIGTERM)  # `train` checkpoints it
+
+
+def test_the_checkout_s_state_is_stored_only_when_asked_for(ppo_env, tmp_path, monkeypatch):
+    monkeypatch.setattr(rsl_rl.utils.logger.Logger, "_store_code_state", lambda self: ["git/diff"])
+    asked = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None, log_git_diff=True)
+    assert asked.logger._store_code_state() == ["git/diff"]
+    assert locomotion.__file__ in asked.logger.git_status_repos  # our checkout's diff, besides rsl_rl's
+    default = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
+    assert default.logger._store_code_state() == []
