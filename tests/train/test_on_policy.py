@@ -14,7 +14,8 @@ import torch
 import locomotion
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
-from locomotion.train.checkpoint import load_checkpoint
+from locomotion.errors import UserInputError
+from locomotion.train.checkpoint import checkpoint_meta, load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import BudgetReached, RunWriter, read_metrics
 from locomotion.train.on_policy import OnPolicyRunner
@@ -153,3 +154,24 @@ def test_the_checkout_s_state_is_stored_only_when_asked_for(ppo_env, tmp_path, m
     assert locomotion.__file__ in asked.logger.git_status_repos  # our checkout's diff, besides rsl_rl's
     default = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
     assert default.logger._store_code_state() == []
+
+
+def test_restoring_a_checkpoint_goes_on_after_its_iteration_with_its_weights(ppo_env, tmp_path):
+    trained = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
+    trained.learn(2)
+    path = tmp_path / "model_1.pt"
+    checkpoint = load_checkpoint(path)
+    fresh = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path / "fresh", "cpu", deadline=None)
+    fresh.restore(checkpoint, path)
+    assert fresh.current_learning_iteration == 2
+    for key, value in trained.alg.actor.state_dict().items():
+        torch.testing.assert_close(fresh.alg.actor.state_dict()[key], value, rtol=0, atol=0, msg=key)
+    assert (
+        fresh.alg.optimizer.state_dict()["state"].keys() == trained.alg.optimizer.state_dict()["state"].keys()
+    )
+    # strictly: a weight missing is the checkpoint not fitting, not a network left half at random
+    del checkpoint["actor_state_dict"][next(iter(checkpoint["actor_state_dict"]))]
+    with pytest.raises(UserInputError, match=r"model_1\.pt does not fit this task: Error\(s\) in loading"):
+        fresh.restore(checkpoint, path)
+    with pytest.raises(UserInputError, match=r"model_1\.pt holds a 'td3' policy, not PPO"):
+        fresh.restore({**checkpoint, "meta": checkpoint_meta(ppo_env, "td3")}, path)
