@@ -37,8 +37,8 @@ def test_normalizer_statistics_equal_those_of_all_samples_at_once():
 
 
 def test_the_normalizer_still_counts_single_samples_after_2_to_the_24():
-    # 4096 envs pass 2²⁴ samples within an hour; a float32 count would stop at 2²⁴ (2²⁴ + 1 is not a
-    # float32), and the batch's share w = n / (count + n) would go on shrinking by nothing
+    # a float32 count loses what is not a multiple of its spacing, 2 at 2²⁴ (2²⁴ + 1 is no float32):
+    # odd batch sizes would stop being counted exactly, and the statistics drift from the true ones
     normalizer = Normalizer(1)
     normalizer.count.fill_(2**24)
     normalizer.update(torch.ones(1, 1))
@@ -236,7 +236,7 @@ def test_bf16_autocast_is_bfloat16_on_cuda_too():
 def test_compile_compiles_both_losses_and_the_update_runs_them(name, batch, monkeypatch):
     calls: list[str] = []
 
-    def compile_(fn):  # a stand-in of torch.compile that records what it compiled and each call
+    def compile_(fn):  # a stand-in of torch.compile: each call of a compiled function is recorded
         def compiled(*args, **kwargs):
             calls.append(fn.__name__)
             return fn(*args, **kwargs)

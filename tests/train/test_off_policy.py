@@ -26,7 +26,7 @@ from locomotion.rollout import Rollout
 from locomotion.train import off_policy
 from locomotion.train.checkpoint import checkpoint_meta, load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
-from locomotion.train.logger import RunWriter, read_metrics
+from locomotion.train.logger import read_metrics
 from locomotion.train.off_policy import Means, OffPolicyRunner
 from locomotion.train.runner import TrainRequest, train
 from tests.conftest import actions_from_weights, assert_runner_matches_env, run_cli
@@ -259,30 +259,8 @@ def test_means_weigh_each_value_by_its_samples_and_drop_keys_without_any():
     assert means.result() == {"Loss/critic": 3.0, "Perf/nan_resets": 3.0, "Train/mean_reward": 4.0}
 
 
-@pytest.fixture
-def recording_writer(monkeypatch):
-    """The run's writer, recording the purge step it was made with, the checkpoints it was told of
-    and its stops."""
-    record = types.SimpleNamespace(made=[], saved=[], stops=0)
-
-    class RecordingWriter(RunWriter):
-        def __init__(self, log_dir: str, purge_step: int | None = None):
-            super().__init__(log_dir, purge_step)
-            record.made.append(purge_step)
-
-        def save_model(self, model_path: str, it: int) -> None:
-            record.saved.append((model_path, it))
-            super().save_model(model_path, it)
-
-        def stop(self) -> None:
-            record.stops += 1
-            super().stop()
-
-    monkeypatch.setattr(off_policy, "RunWriter", RecordingWriter)
-    return record
-
-
 def td3_runner(env, run_dir, **changes) -> OffPolicyRunner:
+    """A TD3 runner with loop settings changed (the networks and buffer are built before)."""
     runner = OffPolicyRunner(env, "td3", run_dir, None, checkpoint_meta(env, "td3"))
     runner.cfg = dataclasses.replace(runner.cfg, **changes)
     return runner
@@ -298,7 +276,12 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     at_start = td3_env.obs.clone()
     observed = []
     observe = runner.algo.observe
-    monkeypatch.setattr(runner.algo, "observe", lambda obs: (observed.append(obs.clone()), observe(obs)))
+
+    def recording_observe(obs):
+        observed.append(obs.clone())
+        observe(obs)
+
+    monkeypatch.setattr(runner.algo, "observe", recording_observe)
     runner.purge_logs_from(2)
     runner.learn(4)
     torch.testing.assert_close(observed[0].to_dict(), at_start.to_dict())  # the first step acts on them
@@ -318,8 +301,8 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     for i in range(4):
         seconds = metrics["Perf/collection_time"][i] + metrics["Perf/learning_time"][i]
         assert 0 < metrics["Perf/collection_time"][i] < 60 and 0 < metrics["Perf/learning_time"][i] < 60
-        assert metrics["Perf/steps_per_s"][i] * seconds == pytest.approx(4 * 8, rel=1e-4)
-        assert metrics["Perf/updates_per_s"][i] * seconds == pytest.approx(4, rel=1e-4)
+        assert metrics["Perf/steps_per_s"][i] * seconds == pytest.approx(4 * td3_env.num_envs, rel=1e-4)
+        assert metrics["Perf/updates_per_s"][i] * seconds == pytest.approx(UPDATES_PER_ITERATION, rel=1e-4)
 
 
 def test_updates_start_once_the_buffer_holds_learning_starts_steps(td3_env, tmp_path):
@@ -331,12 +314,13 @@ def test_updates_start_once_the_buffer_holds_learning_starts_steps(td3_env, tmp_
     assert runner.algo.updates == 4
 
 
-def test_episodes_that_end_are_logged_with_their_return(td3_env, tmp_path):
-    td3_env.episode_length.fill_(td3_env.max_episode_steps - 2)  # every episode times out at step 2
+def test_episodes_that_end_are_logged(td3_env, tmp_path):
+    td3_env.episode_length.fill_(td3_env.max_episode_steps - 2)  # every episode ends by step 2
     runner = td3_runner(td3_env, tmp_path)
     runner.learn(1)
     metrics = read_metrics(tmp_path)
-    assert [value for _, _, value in metrics["Train/mean_episode_length"]] == [2.0]
+    (length,) = [value for _, _, value in metrics["Train/mean_episode_length"]]
+    assert 0 < length <= 2  # 2 at the time limit, less for a robot that fell before it
     assert "Train/mean_reward" in metrics
 
 

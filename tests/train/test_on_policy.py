@@ -1,11 +1,10 @@
 """PPO's loop in process: what it saves and tells the writer, what it logs each iteration, the
-observations its first step acts on, episode lengths spread only when asked, and the stops on
-non-finite env output and on the time budget."""
+observations its first step acts on, episode lengths spread only when asked, the stops on
+non-finite env output, the time budget and a signal, the checkout's state, and restoring."""
 
 from __future__ import annotations
 
 import signal
-import types
 
 import pytest
 import rsl_rl.utils.logger
@@ -17,7 +16,7 @@ from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 from locomotion.train.checkpoint import checkpoint_meta, load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
-from locomotion.train.logger import BudgetReached, RunWriter, read_metrics
+from locomotion.train.logger import BudgetReached, read_metrics
 from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
 
@@ -37,34 +36,14 @@ def ppo_env():
     return LocomotionEnv(load_task("go1-flat", SMALL), NUM_ENVS, device="cpu")
 
 
-@pytest.fixture
-def recording_writer(monkeypatch):
-    """Every RunWriter's purge step, the checkpoints it was told of and its stops."""
-    record = types.SimpleNamespace(made=[], saved=[], stops=0)
-    make, save_model, stop = RunWriter.__init__, RunWriter.save_model, RunWriter.stop
-
-    def made(self, log_dir, purge_step=None):
-        record.made.append(purge_step)
-        make(self, log_dir, purge_step)
-
-    def saved(self, model_path, it):
-        record.saved.append((model_path, it))
-        save_model(self, model_path, it)
-
-    def stopped(self):
-        record.stops += 1
-        stop(self)
-
-    monkeypatch.setattr(RunWriter, "__init__", made)
-    monkeypatch.setattr(RunWriter, "save_model", saved)
-    monkeypatch.setattr(RunWriter, "stop", stopped)
-    return record
+def ppo_runner(env, run_dir, **options) -> OnPolicyRunner:
+    return OnPolicyRunner(RslRlVecEnv(env), run_dir, "cpu", **({"deadline": None} | options))
 
 
 def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     ppo_env, tmp_path, recording_writer, monkeypatch, capsys
 ):
-    runner = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
+    runner = ppo_runner(ppo_env, tmp_path)
     assert capsys.readouterr().out == ""  # not rsl_rl's print of both networks
     # the env moves on after the runner was made, as a resume's reset does
     ppo_env.step(torch.zeros(NUM_ENVS, ppo_env.num_actions))
@@ -72,7 +51,12 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     at_start = ppo_env.obs.clone()
     acted_on = []
     act = runner.alg.act
-    monkeypatch.setattr(runner.alg, "act", lambda obs: (acted_on.append(obs.clone()), act(obs))[1])
+
+    def recording_act(obs):
+        acted_on.append(obs.clone())
+        return act(obs)
+
+    monkeypatch.setattr(runner.alg, "act", recording_act)
     runner.purge_logs_from(2)
     runner.learn(4)
     torch.testing.assert_close(acted_on[0].to_dict(), at_start.to_dict())
@@ -102,9 +86,8 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
 
 
 def test_asked_for_it_the_loop_spreads_the_episode_lengths_over_the_time_limit(ppo_env, tmp_path):
-    runner = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
+    runner = ppo_runner(ppo_env, tmp_path)
     ppo_env.episode_length.zero_()
-    torch.manual_seed(0)
     runner.learn(1, init_at_random_ep_len=True)
     lengths = ppo_env.episode_length
     assert len(set(lengths.tolist())) > NUM_ENVS // 2 and lengths.max() > STEPS
@@ -115,24 +98,26 @@ def test_non_finite_rewards_stop_the_run_before_it_logs_or_saves(ppo_env, tmp_pa
     runner = OnPolicyRunner(env, tmp_path, "cpu", deadline=None)
     step = env.step
 
-    steps = []
+    first = [True]
 
     def nan_rewards(actions):  # at the first step only: the check covers every step of the rollout
         obs, rewards, dones, extras = step(actions)
-        steps.append(None)
-        return obs, rewards if len(steps) > 1 else torch.full_like(rewards, float("nan")), dones, extras
+        nan, first[0] = first[0], False
+        return obs, torch.full_like(rewards, float("nan")) if nan else rewards, dones, extras
 
     monkeypatch.setattr(env, "step", nan_rewards)
     with pytest.raises(RuntimeError, match="non-finite observations or rewards at iteration 0"):
         runner.learn(2)
+    runner.logger.stop_logging_writer()  # `train` closes it after a raise
     assert not list(tmp_path.glob("model_*.pt")) and read_metrics(tmp_path) == {}
 
 
 def test_at_the_deadline_the_loop_raises_after_that_iteration(ppo_env, tmp_path):
-    runner = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=0.0)  # long past
+    runner = ppo_runner(ppo_env, tmp_path, deadline=0.0)  # long past
     runner.current_learning_iteration = 1  # as after a resume: iteration 1 is no save interval's
     with pytest.raises(BudgetReached) as raised:
         runner.learn(5)
+    runner.logger.stop_logging_writer()
     assert raised.value.iteration == 1  # the runner (`train`) checkpoints it
     assert runner.current_learning_iteration == 1
 
@@ -140,28 +125,29 @@ def test_at_the_deadline_the_loop_raises_after_that_iteration(ppo_env, tmp_path)
 def test_a_requested_stop_raises_after_that_iteration(ppo_env, tmp_path):
     stop = Interrupt()
     stop.signum = signal.SIGTERM  # as the handler records a signal
-    runner = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None, interrupt=stop)
+    runner = ppo_runner(ppo_env, tmp_path, interrupt=stop)
     runner.current_learning_iteration = 1
     with pytest.raises(Interrupted) as raised:
         runner.learn(5)
+    runner.logger.stop_logging_writer()
     assert (raised.value.iteration, raised.value.signum) == (1, signal.SIGTERM)  # `train` checkpoints it
 
 
 def test_the_checkout_s_state_is_stored_only_when_asked_for(ppo_env, tmp_path, monkeypatch):
     monkeypatch.setattr(rsl_rl.utils.logger.Logger, "_store_code_state", lambda self: ["git/diff"])
-    asked = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None, log_git_diff=True)
+    asked = ppo_runner(ppo_env, tmp_path, log_git_diff=True)
     assert asked.logger._store_code_state() == ["git/diff"]
     assert locomotion.__file__ in asked.logger.git_status_repos  # our checkout's diff, besides rsl_rl's
-    default = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
+    default = ppo_runner(ppo_env, tmp_path)
     assert default.logger._store_code_state() == []
 
 
 def test_restoring_a_checkpoint_goes_on_after_its_iteration_with_its_weights(ppo_env, tmp_path):
-    trained = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path, "cpu", deadline=None)
+    trained = ppo_runner(ppo_env, tmp_path)
     trained.learn(2)
     path = tmp_path / "model_1.pt"
     checkpoint = load_checkpoint(path)
-    fresh = OnPolicyRunner(RslRlVecEnv(ppo_env), tmp_path / "fresh", "cpu", deadline=None)
+    fresh = ppo_runner(ppo_env, tmp_path / "fresh")
     fresh.restore(checkpoint, path)
     assert fresh.current_learning_iteration == 2
     for key, value in trained.alg.actor.state_dict().items():
@@ -174,4 +160,4 @@ def test_restoring_a_checkpoint_goes_on_after_its_iteration_with_its_weights(ppo
     with pytest.raises(UserInputError, match=r"model_1\.pt does not fit this task: Error\(s\) in loading"):
         fresh.restore(checkpoint, path)
     with pytest.raises(UserInputError, match=r"model_1\.pt holds a 'td3' policy, not PPO"):
-        fresh.restore({**checkpoint, "meta": checkpoint_meta(ppo_env, "td3")}, path)
+        fresh.restore({**load_checkpoint(path), "meta": checkpoint_meta(ppo_env, "td3")}, path)

@@ -1,0 +1,33 @@
+"""What the training-loop tests share."""
+
+from __future__ import annotations
+
+import types
+
+import pytest
+
+from locomotion.train.logger import RunWriter
+
+
+@pytest.fixture
+def recording_writer(monkeypatch):
+    """Every RunWriter's purge step, the checkpoints it was told of (W&B uploads them) and its stops."""
+    record = types.SimpleNamespace(made=[], saved=[], stops=0)
+    make, save_model, stop = RunWriter.__init__, RunWriter.save_model, RunWriter.stop
+
+    def made(self, log_dir, purge_step=None):
+        record.made.append(purge_step)
+        make(self, log_dir, purge_step)
+
+    def saved(self, model_path, it):
+        record.saved.append((model_path, it))
+        save_model(self, model_path, it)
+
+    def stopped(self):
+        record.stops += 1
+        stop(self)
+
+    monkeypatch.setattr(RunWriter, "__init__", made)
+    monkeypatch.setattr(RunWriter, "save_model", saved)
+    monkeypatch.setattr(RunWriter, "stop", stopped)
+    return record
