@@ -31,3 +31,16 @@ def recording_writer(monkeypatch):
     monkeypatch.setattr(RunWriter, "save_model", saved)
     monkeypatch.setattr(RunWriter, "stop", stopped)
     return record
+
+
+def record_inputs(monkeypatch, owner, name: str) -> list:
+    """Copies of the observations `owner.<name>(obs)` is called with; the method still runs."""
+    inputs = []
+    method = getattr(owner, name)
+
+    def recording(obs):
+        inputs.append(obs.clone())
+        return method(obs)
+
+    monkeypatch.setattr(owner, name, recording)
+    return inputs

@@ -30,6 +30,7 @@ from locomotion.train.logger import read_metrics
 from locomotion.train.off_policy import Means, OffPolicyRunner
 from locomotion.train.runner import TrainRequest, train
 from tests.conftest import actions_from_weights, assert_runner_matches_env, run_cli
+from tests.train.conftest import record_inputs
 
 # Small networks and batches for the CPU; 4 env steps and 4 updates per iteration.
 SMALL = (
@@ -274,14 +275,7 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     td3_env.step(torch.zeros(td3_env.num_envs, td3_env.num_actions))
     td3_env.episode_length.zero_()
     at_start = td3_env.obs.clone()
-    observed = []
-    observe = runner.algo.observe
-
-    def recording_observe(obs):
-        observed.append(obs.clone())
-        observe(obs)
-
-    monkeypatch.setattr(runner.algo, "observe", recording_observe)
+    observed = record_inputs(monkeypatch, runner.algo, "observe")
     runner.purge_logs_from(2)
     runner.learn(4)
     torch.testing.assert_close(observed[0].to_dict(), at_start.to_dict())  # the first step acts on them

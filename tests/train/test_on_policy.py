@@ -19,6 +19,7 @@ from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import BudgetReached, read_metrics
 from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
+from tests.train.conftest import record_inputs
 
 NUM_ENVS, STEPS = 8, 4
 SMALL = (
@@ -49,14 +50,7 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     ppo_env.step(torch.zeros(NUM_ENVS, ppo_env.num_actions))
     ppo_env.episode_length.zero_()
     at_start = ppo_env.obs.clone()
-    acted_on = []
-    act = runner.alg.act
-
-    def recording_act(obs):
-        acted_on.append(obs.clone())
-        return act(obs)
-
-    monkeypatch.setattr(runner.alg, "act", recording_act)
+    acted_on = record_inputs(monkeypatch, runner.alg, "act")
     runner.purge_logs_from(2)
     runner.learn(4)
     torch.testing.assert_close(acted_on[0].to_dict(), at_start.to_dict())
