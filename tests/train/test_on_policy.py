@@ -53,6 +53,8 @@ def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
     acted_on = record_inputs(monkeypatch, runner.alg, "act")
     runner.purge_logs_from(2)
     runner.learn(4)
+    printed = capsys.readouterr().out.splitlines()  # the first and the last iteration's progress lines
+    assert [line.split(" |")[0] for line in printed] == ["[go1-flat] it 1/4", "[go1-flat] it 4/4"]
     torch.testing.assert_close(acted_on[0].to_dict(), at_start.to_dict())
     assert len(acted_on) == 4 * STEPS
     assert sorted(p.name for p in tmp_path.glob("model_*.pt")) == ["model_0.pt", "model_2.pt", "model_3.pt"]
