@@ -93,7 +93,6 @@ def test_non_finite_rewards_stop_the_run_before_it_logs_or_saves(ppo_env, tmp_pa
     env = RslRlVecEnv(ppo_env)
     runner = OnPolicyRunner(env, tmp_path, "cpu", deadline=None)
     step = env.step
-
     first = [True]
 
     def nan_rewards(actions):  # at the first step only: the check covers every step of the rollout
@@ -148,9 +147,9 @@ def test_restoring_a_checkpoint_goes_on_after_its_iteration_with_its_weights(ppo
     assert fresh.current_learning_iteration == 2
     for key, value in trained.alg.actor.state_dict().items():
         torch.testing.assert_close(fresh.alg.actor.state_dict()[key], value, rtol=0, atol=0, msg=key)
-    assert (
-        fresh.alg.optimizer.state_dict()["state"].keys() == trained.alg.optimizer.state_dict()["state"].keys()
-    )
+    ours, theirs = (runner.alg.optimizer.state_dict() for runner in (fresh, trained))
+    assert ours["param_groups"][0]["lr"] == theirs["param_groups"][0]["lr"]  # the adaptive rate, too
+    assert [s["step"] for s in ours["state"].values()] == [s["step"] for s in theirs["state"].values()]
     # strictly: a weight missing is the checkpoint not fitting, not a network left half at random
     del checkpoint["actor_state_dict"][next(iter(checkpoint["actor_state_dict"]))]
     with pytest.raises(UserInputError, match=r"model_1\.pt does not fit this task: Error\(s\) in loading"):
