@@ -3,6 +3,8 @@ the run added goes from a folder that was there before."""
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from locomotion.train.run_dir import new_run_dir
@@ -36,3 +38,31 @@ def test_a_run_with_a_checkpoint_is_kept_whatever_ends_it(tmp_path):
     with new_run_dir(path):  # and a run that succeeds keeps everything
         pass
     assert path.is_dir()
+
+
+@pytest.mark.parametrize("existed", [False, True], ids=["new folder", "folder that existed"])
+def test_the_run_s_own_error_comes_through_a_cleanup_that_cannot_remove_everything(
+    tmp_path, monkeypatch, existed
+):
+    """A file that cannot be removed, or one gone before its turn, never hides why the run failed."""
+    path = tmp_path / "run"
+    if existed:
+        path.mkdir()
+    real_unlink = os.unlink
+
+    def unlink(target, *args, **kwargs):
+        name = os.path.basename(os.fspath(target))
+        if name == "locked":
+            raise PermissionError(f"cannot remove {name}")
+        if name == "gone":
+            raise FileNotFoundError(f"no {name}")
+        real_unlink(target, *args, **kwargs)
+
+    monkeypatch.setattr(os, "unlink", unlink)
+    with pytest.raises(RuntimeError, match="diverged"), new_run_dir(path):
+        (path / "config.json").write_text("{}")
+        (path / "events").mkdir()
+        (path / "events" / "locked").write_text("")
+        (path / "gone").write_text("")
+        raise RuntimeError("diverged")
+    assert not (path / "config.json").exists()  # what could go, went
