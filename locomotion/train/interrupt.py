@@ -18,13 +18,14 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class Interrupted(Exception):
-    """Training stopped after iteration `iteration` on a signal; `checkpoint` holds that iteration."""
+    """Training stopped after iteration `iteration` on a signal; `checkpoint` holds that iteration once
+    the runner has saved it (on the main rank)."""
 
-    def __init__(self, iteration: int, signum: int, checkpoint: Path | None = None):
-        super().__init__(iteration, signum)
+    def __init__(self, iteration: int, signum: int):
+        super().__init__(f"stopped by {signal.Signals(signum).name} after iteration {iteration}")
         self.iteration = iteration
         self.signum = signum
-        self.checkpoint = checkpoint
+        self.checkpoint: Path | None = None
 
     @property
     def signal_name(self) -> str:

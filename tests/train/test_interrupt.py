@@ -9,7 +9,7 @@ import signal
 import pytest
 
 from locomotion.train.checkpoint import load_checkpoint
-from locomotion.train.interrupt import Interrupt
+from locomotion.train.interrupt import Interrupt, Interrupted
 from tests.conftest import FAST_PPO, logged_iterations, start_cli, wait_until
 
 FAST_TD3 = tuple(
@@ -94,3 +94,14 @@ def test_a_signal_the_process_ignores_stays_ignored():
             assert not interrupt.requested
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_the_stop_names_its_signal_and_iteration_and_has_no_checkpoint_until_one_is_saved():
+    stop = Interrupted(3, signal.SIGTERM)
+    assert str(stop) == "stopped by SIGTERM after iteration 3"  # what a caller of `train` sees
+    assert (stop.iteration, stop.signum, stop.signal_name, stop.checkpoint) == (
+        3,
+        signal.SIGTERM,
+        "SIGTERM",
+        None,
+    )
