@@ -8,9 +8,11 @@
 # the lowest CPU priority. A run stopped by the time bound keeps its results: run it again to go on
 # with the mutants not yet tried. The summary and the surviving mutants' diffs end the output.
 # RERUN=1 tries the mutants that survived an earlier run again, against the checkout's tests now.
+# FRESH=1 runs every mutant in a fresh pytest process instead of mutmut's forked workers, whose
+# verdicts are wrong for the training loops and the signal handler (tools/mutation_fresh.py).
 #
 # Environment: MUTMUT (the mutmut executable, e.g. .venv-mut/bin/mutmut), TESTS, MUTATION_DIR,
-# RERUN, WARP_CACHE_PATH (reuse the compiled kernels).
+# RERUN, FRESH, WARP_CACHE_PATH (reuse the compiled kernels).
 set -euo pipefail
 
 module="${1:?usage: tools/mutation.sh MODULE.py [MINUTES]}"
@@ -64,6 +66,17 @@ mkdir -p mutants  # before Python starts: a PYTHONPATH entry missing then is nev
 echo "mutation.sh: $module, tests: $TESTS, at most $minutes min, in $work"
 # The mutated package comes first for the CLI subprocesses that some tests start, too.
 export PYTHONPATH="$work/mutants" OMP_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE=1
+if [[ -n "${FRESH:-}" ]]; then
+  # mutmut's own Python has the project's dependencies: the tests run under it either way
+  python="$(dirname "$(command -v "$mutmut")")/python"
+  # shellcheck disable=SC2086  # TESTS is a list of paths
+  "$python" tools/mutation_fresh.py "$minutes" "${RERUN:-0}" $TESTS | tee mutants/last-run.log
+  for mutant in $(awk '/^survived: / {print $2}' mutants/last-run.log); do
+    echo "=== $mutant"
+    "$mutmut" show "$mutant" 2>/dev/null | tail -n +3
+  done
+  exit 0
+fi
 survivors() { "$mutmut" results 2>/dev/null | awk -F: '/: (survived|no tests)$/ {print $1}' || true; }
 again=()
 if [[ -n "${RERUN:-}" ]]; then

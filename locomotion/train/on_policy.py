@@ -132,14 +132,15 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
 
     def _configure_multi_gpu(self) -> None:
         """rsl_rl's own multi-GPU setup (NCCL, one GPU per LOCAL_RANK) on CUDA. On the CPU, where
-        the tests run two processes, the same ranks over gloo."""
+        the tests run two processes, the same ranks over gloo (no local rank: only the CUDA path
+        picks a device by it)."""
         where = ranks()
         if self.device.startswith("cuda") or not where.distributed:
             super()._configure_multi_gpu()
             return
-        self.gpu_world_size, self.gpu_global_rank, self.gpu_local_rank = where.world_size, where.rank, 0
+        self.gpu_world_size, self.gpu_global_rank = where.world_size, where.rank
         self.is_distributed = True
-        self.cfg["multi_gpu"] = {"global_rank": where.rank, "local_rank": 0, "world_size": where.world_size}
+        self.cfg["multi_gpu"] = {"global_rank": where.rank, "world_size": where.world_size}
         init_process_group(self.device)
 
     def save(self, path: str, infos: dict | None = None) -> None:
