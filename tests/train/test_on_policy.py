@@ -11,6 +11,7 @@ import rsl_rl.utils.logger
 import torch
 
 import locomotion
+from locomotion.checked_dataclasses import to_dict
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
@@ -39,6 +40,14 @@ def ppo_env():
 
 def ppo_runner(env, run_dir, **options) -> OnPolicyRunner:
     return OnPolicyRunner(RslRlVecEnv(env), run_dir, "cpu", **({"deadline": None} | options))
+
+
+def test_the_adapter_has_what_rsl_rl_s_vecenv_declares(ppo_env):
+    """Code written against rsl_rl's VecEnv (a user's own runner, a log writer's store_config) reads these."""
+    vecenv = RslRlVecEnv(ppo_env)
+    shape = (vecenv.num_envs, vecenv.num_actions, vecenv.max_episode_length, vecenv.device)
+    assert shape == (NUM_ENVS, 12, ppo_env.max_episode_steps, "cpu")
+    assert vecenv.cfg == to_dict(ppo_env.cfg) and vecenv.cfg["name"] == "go1-flat"
 
 
 def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
