@@ -53,15 +53,16 @@ def generate_mutants() -> dict[str, str]:
     return hashes
 
 
-def run_tests(tests: list[str], mutant: str, timeout: float) -> int | None:
-    """pytest's exit code with `mutant` active ("" for none), or None if it ran past `timeout`."""
+def run_tests(tests: list[str], mutant: str, timeout: float) -> tuple[int | None, str]:
+    """pytest's exit code with `mutant` active ("" for none), None if it ran past `timeout`, and
+    the end of its output."""
     env = {**os.environ, "MUTANT_UNDER_TEST": mutant, "PYTHONPATH": str(Path("mutants").resolve())}
     command = ["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
     try:
         run = subprocess.run([*command, *tests], cwd="mutants", env=env, capture_output=True, timeout=timeout)
-        return run.returncode
+        return run.returncode, run.stdout.decode(errors="replace")[-3000:]
     except subprocess.TimeoutExpired:
-        return None
+        return None, ""
 
 
 def main(minutes: float, again: bool, tests: list[str]) -> None:
@@ -73,8 +74,9 @@ def main(minutes: float, again: bool, tests: list[str]) -> None:
     print(f"mutation_fresh.py: {len(todo)} of {len(hashes)} mutants to run, each in a fresh pytest")
 
     start = time.monotonic()
-    clean = run_tests(tests, "", timeout=60 * minutes)
+    clean, output = run_tests(tests, "", timeout=60 * minutes)
     if clean != 0:
+        print(output)
         sys.exit(f"mutation_fresh.py: the tests fail with no mutant (pytest exit {clean}): fix them first")
     limit = 3 * (time.monotonic() - start) + 30  # a mutant that loops forever is caught by this
 
@@ -82,7 +84,7 @@ def main(minutes: float, again: bool, tests: list[str]) -> None:
         if time.monotonic() + limit > deadline:
             print(f"mutation_fresh.py: stopped at the time bound; {len(todo) - todo.index(name)} left")
             break
-        code = run_tests(tests, name, limit)
+        code, _ = run_tests(tests, name, limit)
         if code in NOT_RUN:
             sys.exit(f"mutation_fresh.py: pytest's {NOT_RUN[code]} for {name}: the tests did not run")
         results[name] = SURVIVED if code == 0 else TIMEOUT if code is None else CAUGHT

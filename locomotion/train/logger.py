@@ -29,7 +29,7 @@ class BudgetReached(Exception):
     """The `--minutes` budget ran out after iteration `iteration`."""
 
     def __init__(self, iteration: int):
-        super().__init__(iteration)
+        super().__init__(f"the time budget ran out after iteration {iteration}")
         self.iteration = iteration
 
 
@@ -51,7 +51,7 @@ class RunWriter(LogWriter):
         if settings.logger == "wandb":
             self._sink = WandbSink(run_dir, settings)
         else:
-            self._sink = SummaryWriter(log_dir=log_dir, flush_secs=10, purge_step=purge_step)
+            self._sink = SummaryWriter(log_dir=log_dir, purge_step=purge_step)  # flushed each iteration
         self._file = open(path, "a", newline="")  # noqa: SIM115  (open for the run)
         self._csv = csv.writer(self._file)
         if self._file.tell() == 0:

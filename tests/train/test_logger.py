@@ -1,13 +1,81 @@
-"""The run's logs across a kill: metrics.csv trimmed to the checkpoint a resume starts from, and
-TensorBoard told to hide the steps the killed run logged after it."""
+"""The run's logs: metrics.csv and TensorBoard or W&B, each scalar once, a clock that goes on after a
+resume, metrics.csv trimmed to the checkpoint a resume starts from, and TensorBoard told to hide the
+steps the killed run logged after it."""
 
 from __future__ import annotations
 
+import json
 import time
 
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from locomotion.train.logger import METRICS_CSV, RunWriter, truncate_metrics
+import locomotion.train.logger
+from locomotion.train.logger import METRICS_CSV, BudgetReached, RunWriter, read_metrics, truncate_metrics
+from locomotion.train.wandb_sink import LoggerSettings
+
+
+def _scalar_tags(run_dir) -> list[str]:
+    events = EventAccumulator(str(run_dir))
+    events.Reload()
+    return events.Tags()["scalars"]
+
+
+def test_the_csv_and_tensorboard_get_each_scalar_and_the_clock_goes_on_from_the_killed_run(tmp_path):
+    (tmp_path / METRICS_CSV).write_text("iteration,wall_time_s,tag,value\n4,100.000,Loss/value,0.5\n")
+    writer = RunWriter(str(tmp_path), purge_step=5)
+    writer.add_scalar("Loss/value", 0.25, 5)
+    writer.add_scalar("Train/mean_reward/time", 7.0, 5)  # rsl_rl's copy indexed by wall-clock seconds
+    writer.save_model(str(tmp_path / "model_5.pt"), 5)  # nothing to upload without W&B
+    writer.end_iteration()
+    writer.stop()
+    series = read_metrics(tmp_path)
+    assert list(series) == ["Loss/value"]  # one header, and no wall-clock copies
+    [(iteration, wall_time, value)] = series["Loss/value"][1:]
+    assert (iteration, value) == (5, 0.25)
+    assert 100.0 <= wall_time < 110.0  # training time: the downtime since the kill is left out
+    assert _scalar_tags(tmp_path) == ["Loss/value"]
+
+
+def test_a_w_and_b_run_s_writer_hands_w_and_b_its_scalars_and_checkpoints(tmp_path, monkeypatch):
+    made = []
+
+    class RecordingSink:
+        """Stands in for WandbSink: what the writer hands to W&B."""
+
+        def __init__(self, run_dir, settings):
+            self.made_with, self.scalars, self.checkpoints, self.closed = (run_dir, settings), [], [], False
+            made.append(self)
+
+        def add_scalar(self, tag, value, step):
+            self.scalars.append((tag, value, step))
+
+        def flush(self):
+            pass
+
+        def save_checkpoint(self, path, iteration):
+            self.checkpoints.append((path, iteration))
+
+        def close(self):
+            self.closed = True
+
+    monkeypatch.setattr(locomotion.train.logger, "WandbSink", RecordingSink)
+    logging = {"logger": "wandb", "wandb_checkpoints": True, "wandb_id": "abcd1234"}
+    (tmp_path / "run.json").write_text(json.dumps({"logging": logging}))
+    writer = RunWriter(str(tmp_path))
+    writer.add_scalar("Loss/value", 0.5, 3)
+    writer.save_model(str(tmp_path / "model_3.pt"), 3)
+    writer.stop()
+    [sink] = made
+    assert sink.made_with == (tmp_path, LoggerSettings(**logging))
+    assert sink.scalars == [("Loss/value", 0.5, 3)]
+    assert sink.checkpoints == [(tmp_path / "model_3.pt", 3)] and sink.closed
+    assert not list(tmp_path.glob("events.out.tfevents.*"))  # W&B instead of TensorBoard
+    assert list(read_metrics(tmp_path)) == ["Loss/value"]  # and the CSV either way
+
+
+def test_the_budget_s_stop_names_its_iteration():
+    stop = BudgetReached(7)
+    assert (str(stop), stop.iteration) == ("the time budget ran out after iteration 7", 7)
 
 
 def test_truncation_keeps_the_rows_up_to_the_checkpoint_and_drops_a_torn_last_line(tmp_path):
