@@ -10,7 +10,14 @@ import time
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import locomotion.train.logger
-from locomotion.train.logger import METRICS_CSV, BudgetReached, RunWriter, read_metrics, truncate_metrics
+from locomotion.train.logger import (
+    METRICS_CSV,
+    BudgetReached,
+    RunWriter,
+    logger_settings,
+    read_metrics,
+    truncate_metrics,
+)
 from locomotion.train.wandb_sink import LoggerSettings
 
 
@@ -71,6 +78,12 @@ def test_a_w_and_b_run_s_writer_hands_w_and_b_its_scalars_and_checkpoints(tmp_pa
     assert sink.checkpoints == [(tmp_path / "model_3.pt", 3)] and sink.closed
     assert not list(tmp_path.glob("events.out.tfevents.*"))  # W&B instead of TensorBoard
     assert list(read_metrics(tmp_path)) == ["Loss/value"]  # and the CSV either way
+
+
+def test_a_run_from_before_the_logger_choice_logs_to_tensorboard(tmp_path):
+    assert logger_settings(tmp_path) == LoggerSettings()  # no run.json yet
+    (tmp_path / "run.json").write_text(json.dumps({"algo": "ppo"}))  # one without "logging"
+    assert logger_settings(tmp_path) == LoggerSettings(logger="tensorboard")
 
 
 def test_the_budget_s_stop_names_its_iteration():
