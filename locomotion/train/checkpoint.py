@@ -111,7 +111,7 @@ def latest_checkpoint(run_dir: Path) -> Path:
 
 
 def newest_readable_checkpoint(
-    run_dir: Path, map_location: str = "cpu"
+    run_dir: Path, map_location: str
 ) -> tuple[Path, dict[str, Any], list[str]] | None:
     """The newest checkpoint of `run_dir` that loads, with why each newer one was skipped (a kill or
     a full disk can leave a truncated file); None when `run_dir` holds no checkpoint at all."""

@@ -1,7 +1,9 @@
 """A checkpoint's meta (`CheckpointMeta`): written as plain data, read back checked, and format 1
-(before the spec was kept) upgraded on read."""
+(before the spec was kept) upgraded on read; the partial saves a kill leaves are cleared."""
 
 from __future__ import annotations
+
+import os
 
 import pytest
 import torch
@@ -14,6 +16,7 @@ from locomotion.train.checkpoint import (
     CHECKPOINT_FORMAT,
     CheckpointMeta,
     load_checkpoint,
+    remove_partial_saves,
     restore_state,
     save_atomic,
 )
@@ -121,3 +124,18 @@ def test_restoring_goes_on_at_the_next_iteration_or_names_why_the_state_does_not
     )
     with pytest.raises(UserInputError, match=r"model_1.pt holds a 'ppo' policy, not SAC$"):
         restore_state(checkpoint, path, "sac", loaded.append)
+
+
+def test_the_partial_saves_a_kill_left_go_and_the_checkpoints_stay(tmp_path, monkeypatch):
+    for name in ("model_4.pt", ".model_5.pt.k2j4.tmp", ".metrics.csv.x81q.tmp", ".model_6.pt.gone.tmp"):
+        (tmp_path / name).write_bytes(b"")
+    real_unlink = os.unlink
+
+    def unlink(target, *args, **kwargs):  # one is gone before its turn (another process removed it)
+        if os.path.basename(target) == ".model_6.pt.gone.tmp":
+            raise FileNotFoundError(target)
+        real_unlink(target, *args, **kwargs)
+
+    monkeypatch.setattr(os, "unlink", unlink)
+    remove_partial_saves(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".model_6.pt.gone.tmp", "model_4.pt"]
