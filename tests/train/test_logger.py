@@ -43,6 +43,21 @@ def test_the_csv_and_tensorboard_get_each_scalar_and_the_clock_goes_on_from_the_
     assert _scalar_tags(tmp_path) == ["Loss/value"]
 
 
+def test_a_new_run_s_clock_starts_at_zero_as_does_one_resumed_before_it_logged(tmp_path):
+    for run_dir, csv_before in (
+        (tmp_path / "new", None),
+        (tmp_path / "resumed", "iteration,wall_time_s,tag,value\n"),
+    ):
+        run_dir.mkdir()
+        if csv_before is not None:
+            (run_dir / METRICS_CSV).write_text(csv_before)  # what truncation leaves of a run killed early
+        writer = RunWriter(str(run_dir))
+        writer.add_scalar("Loss/value", 0.5, 0)
+        writer.stop()
+        [(_, wall_time, _)] = read_metrics(run_dir)["Loss/value"]
+        assert 0.0 <= wall_time < 0.5, run_dir.name
+
+
 def test_a_w_and_b_run_s_writer_hands_w_and_b_its_scalars_and_checkpoints(tmp_path, monkeypatch):
     made = []
 
