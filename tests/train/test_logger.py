@@ -7,12 +7,16 @@ from __future__ import annotations
 import json
 import time
 
+import pytest
+import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import locomotion.train.logger
 from locomotion.train.logger import (
     METRICS_CSV,
     BudgetReached,
+    EpisodeReturns,
+    ProgressLogger,
     RunWriter,
     logger_settings,
     read_metrics,
@@ -138,3 +142,67 @@ def test_a_resumed_writer_hides_the_steps_a_killed_run_logged_after_its_checkpoi
         (3, 23.0),
         (4, 24.0),
     ]
+
+
+def test_episode_returns_sum_each_env_s_episode_and_report_the_ended_ones_once():
+    F, T = False, True
+    returns = EpisodeReturns(3, "cpu")
+    returns.step(torch.tensor([1.0, 2.0, 3.0]), torch.tensor([F, T, F]))  # env 1 ends: return 2, 1 step
+    returns.step(torch.tensor([0.5, 1.0, -1.0]), torch.tensor([T, F, T]))  # 0 and 2: 1.5 and 2, 2 steps
+    # 3 episodes ended: returns (2 + 1.5 + 2) / 3, lengths (1 + 2 + 2) / 3; step means (2 + 1/6) / 2
+    expected = {
+        "Train/mean_step_reward": 13 / 12,
+        "Train/mean_reward": 5.5 / 3,
+        "Train/mean_episode_length": 5 / 3,
+    }
+    assert returns.read() == pytest.approx(expected)
+    returns.step(torch.ones(3), torch.tensor([F, F, F]))  # none ends: no episode means
+    assert returns.read() == pytest.approx({"Train/mean_step_reward": 1.0})
+    returns.step(torch.tensor([0.0, 4.0, 0.0]), torch.tensor([F, T, F]))  # env 1: 1 + 1 + 4 over 3 steps
+    expected = {"Train/mean_step_reward": 4 / 3, "Train/mean_reward": 6.0, "Train/mean_episode_length": 3.0}
+    assert returns.read() == pytest.approx(expected)
+    assert returns.read() == {}  # nothing since the last read
+
+
+def progress_logger(monkeypatch, now: list[float], deadline=None, interactive=False) -> ProgressLogger:
+    """A ProgressLogger with only what its progress line reads, on a clock the test moves."""
+    monkeypatch.setattr(time, "monotonic", lambda: now[0])
+    logger = ProgressLogger.__new__(ProgressLogger)  # rsl_rl's set-up (writer, code state) is not needed
+    logger.task_name, logger.deadline, logger._interactive = "go1-flat", deadline, interactive
+    logger.tot_time, logger._last_print, logger._mean_reward = 50.0, 0.0, 1.5
+    return logger
+
+
+def test_the_progress_line_shows_the_iteration_rate_reward_and_eta(monkeypatch, capsys):
+    now = [100.0]
+    logger = progress_logger(monkeypatch, now)
+    logger._print_progress(4, 0, 10, 123_456.0)  # 5 of 10 done in 50 s: 50 s to go
+    bar = "#" * 10 + "." * 10
+    assert (
+        capsys.readouterr().out == f"[go1-flat] it 5/10 |{bar}|   123.5k steps/s  reward     1.50  ETA 0:50\n"
+    )
+
+    logger = progress_logger(monkeypatch, now, deadline=190.0)  # a budget: 90 s left after 50 s trained
+    logger._mean_reward = None  # no episode has ended yet
+    logger._print_progress(4, 0, 10, 2_000.0)
+    bar = "#" * 7 + "." * 13  # 50 / (50 + 90) of the time
+    assert capsys.readouterr().out == f"[go1-flat] it 4 |{bar}|     2.0k steps/s  reward        -  ETA 1:30\n"
+
+    logger = progress_logger(monkeypatch, now, deadline=95.0)  # past it: the iteration under way finishes
+    logger._print_progress(5, 0, 10, 2_000.0)
+    assert capsys.readouterr().out.endswith(f"|{'#' * 20}|     2.0k steps/s  reward     1.50  ETA 0:00\n")
+
+    logger = progress_logger(monkeypatch, now, interactive=True)  # a terminal: one line, redrawn
+    logger._print_progress(4, 0, 10, 123_456.0)
+    assert capsys.readouterr().out.startswith("\r[go1-flat] it 5/10 |")
+
+
+def test_the_progress_line_is_printed_every_10_s_and_at_the_first_and_last_iteration(monkeypatch, capsys):
+    now = [100.0]
+    logger = progress_logger(monkeypatch, now)
+    printed = []
+    for it, now[0] in ((0, 100.0), (1, 105.0), (2, 109.9), (3, 110.0), (4, 115.0), (9, 116.0)):
+        logger._print_progress(it, 0, 10, 1000.0)
+        if capsys.readouterr().out:
+            printed.append(it)
+    assert printed == [0, 3, 9]  # the first, 10 s after it, and the last
