@@ -76,7 +76,16 @@ def test_a_second_ctrl_c_stops_at_once_and_a_run_without_a_checkpoint_leaves_not
     assert not run_dir.exists()  # it failed before its first checkpoint: no folder to trip over
 
 
-def test_the_handler_only_records_the_first_signal_and_raises_on_the_second():
+@pytest.fixture
+def ctrl_c_heard():
+    """Ctrl-C handled as in a terminal, also where the tests run as a background job, which starts
+    with SIGINT ignored (and an Interrupt leaves an ignored signal ignored)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_the_handler_only_records_the_first_signal_and_raises_on_the_second(ctrl_c_heard):
     with Interrupt() as interrupt:
         assert not interrupt.requested
         os.kill(os.getpid(), signal.SIGTERM)
