@@ -1,16 +1,24 @@
 """`train --logger wandb`, offline: the W&B run folder holds metrics.csv's scalars, the resolved
-config and the checkpoints, read back from its `.wandb` file. No network."""
+config and the checkpoints, read back from its `.wandb` file. No network. And in process, against a
+stand-in for the wandb package: what `WandbSink` asks W&B for, and the errors of a missing package
+or a W&B that does not start."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import re
 import struct
+import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from wandb.proto import wandb_internal_pb2
 
+from locomotion.errors import UserInputError
 from locomotion.train.logger import read_metrics
+from locomotion.train.wandb_sink import LoggerSettings, WandbSink, new_wandb_id
 from tests.conftest import FAST_PPO, run_cli
 
 OFFLINE = {"WANDB_MODE": "offline", "WANDB_SILENT": "true"}
@@ -109,3 +117,76 @@ def test_bad_logger_options_are_one_line(tmp_path, words, message):
 def test_a_resume_keeps_the_runs_own_logger(wandb_run):
     result = run_cli("train", "--resume", wandb_run, "--logger", "tensorboard", env=OFFLINE)
     assert result.returncode == 2 and "logs as its run.json says" in result.stderr, result.stderr
+
+
+def test_without_the_wandb_package_only_a_wandb_logger_is_refused(monkeypatch):
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name: None if name == "wandb" else real_find_spec(name)
+    )
+    with pytest.raises(UserInputError) as error:
+        LoggerSettings(logger="wandb")
+    assert str(error.value) == "--logger wandb needs the wandb package: pip install 'locomotion[wandb]'"
+    assert LoggerSettings().logger == "tensorboard"  # TensorBoard needs no wandb
+
+
+def test_run_ids_are_8_lowercase_letters_and_digits_drawn_anew():
+    ids = {new_wandb_id() for _ in range(20)}
+    assert len(ids) == 20 and all(re.fullmatch("[a-z0-9]{8}", i) for i in ids)
+
+
+class StandInWandb(SimpleNamespace):
+    """The parts of the wandb package that WandbSink uses, recording what it is asked."""
+
+    class Error(Exception):
+        pass
+
+    def __init__(self, fail: str | None = None):
+        super().__init__(errors=SimpleNamespace(Error=self.Error), init_kwargs=None, fail=fail)
+
+    @staticmethod
+    def Settings(**options):  # wandb's name
+        return ("Settings", options)
+
+    def init(self, **kwargs):
+        if self.fail:
+            raise self.Error(self.fail)
+        self.init_kwargs = kwargs
+        return SimpleNamespace(
+            id=kwargs["id"], offline=True, dir=str(kwargs["dir"] / "wandb" / "offline-run-1" / "files")
+        )
+
+
+def test_the_sink_starts_the_run_s_own_w_and_b_run_and_names_where_it_is(tmp_path, monkeypatch, capsys):
+    (tmp_path / "config.json").write_text(json.dumps({"name": "go1-flat"}))
+    (tmp_path / "run.json").write_text(json.dumps({"algo": "ppo"}))
+    settings = LoggerSettings(logger="wandb", wandb_project="p", wandb_entity="lab", wandb_id="abcd1234")
+    wandb = StandInWandb()
+    monkeypatch.setitem(sys.modules, "wandb", wandb)  # after the settings, which look for the real one
+    WandbSink(tmp_path, settings)
+    assert wandb.init_kwargs == {
+        "project": "p",
+        "entity": "lab",
+        "id": "abcd1234",
+        "name": tmp_path.name,
+        "group": "go1-flat",  # runs of one task side by side
+        "dir": tmp_path,
+        "config": {"config": {"name": "go1-flat"}, "run": {"algo": "ppo"}},
+        "resume": "allow",  # a resume goes on in the same W&B run
+        "settings": ("Settings", {"silent": True, "console": "off"}),  # our progress line, not W&B's
+    }
+    assert (
+        capsys.readouterr().out == f"W&B run abcd1234 (offline, in {tmp_path / 'wandb' / 'offline-run-1'})\n"
+    )
+
+
+def test_a_w_and_b_that_does_not_start_is_one_line_saying_what_to_do(tmp_path, monkeypatch):
+    for name in ("config", "run"):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"name": "go1-flat"}))
+    settings = LoggerSettings(logger="wandb")
+    monkeypatch.setitem(sys.modules, "wandb", StandInWandb(fail="api key not configured\nmore detail"))
+    with pytest.raises(UserInputError) as error:
+        WandbSink(tmp_path, settings)
+    assert str(error.value) == (
+        "W&B did not start: api key not configured (run `wandb login`, or set WANDB_MODE=offline)"
+    )
