@@ -141,7 +141,7 @@ class EpisodeReturns:
         self.returns += rewards
         self.lengths += 1
         ended = done.float()
-        one = torch.ones_like(ended[0])
+        one = ended.new_ones(())
         self._sums += torch.stack(
             [(self.returns * ended).sum(), (self.lengths * ended).sum(), ended.sum(), rewards.mean(), one]
         )

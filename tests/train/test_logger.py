@@ -119,6 +119,9 @@ def test_truncation_keeps_the_rows_up_to_the_checkpoint_and_drops_a_torn_last_li
     truncate_metrics(tmp_path, -1)  # a run that starts over
     assert (tmp_path / METRICS_CSV).read_text() == header
     assert sorted(p.name for p in tmp_path.iterdir()) == [METRICS_CSV]  # replaced whole, no temporary left
+    (tmp_path / METRICS_CSV).write_text("")  # killed before its header was written
+    truncate_metrics(tmp_path, 1)
+    assert (tmp_path / METRICS_CSV).read_text() == ""
 
 
 def test_a_resumed_writer_hides_the_steps_a_killed_run_logged_after_its_checkpoint(tmp_path):
