@@ -149,7 +149,7 @@ class StandInWandb(SimpleNamespace):
         return ("Settings", options)
 
     def init(self, **kwargs):
-        if self.fail:
+        if self.fail is not None:
             raise self.Error(self.fail)
         self.init_kwargs = kwargs
         return SimpleNamespace(
@@ -190,3 +190,6 @@ def test_a_w_and_b_that_does_not_start_is_one_line_saying_what_to_do(tmp_path, m
     assert str(error.value) == (
         "W&B did not start: api key not configured (run `wandb login`, or set WANDB_MODE=offline)"
     )
+    monkeypatch.setitem(sys.modules, "wandb", StandInWandb(fail=""))  # an error without a message
+    with pytest.raises(UserInputError, match=r"^W&B did not start: Error \(run `wandb login`"):
+        WandbSink(tmp_path, settings)
