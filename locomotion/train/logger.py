@@ -170,14 +170,14 @@ class ProgressLogger(Logger):
 
     def __init__(
         self,
-        *args,
+        *,
         task_name: str,
         deadline: float | None,
-        interrupt: Interrupt | None = None,
-        log_git_diff: bool = False,
+        interrupt: Interrupt | None,
+        log_git_diff: bool,
         **kwargs,
     ):
-        super().__init__(*args, **kwargs)
+        super().__init__(**kwargs)
         self.task_name = task_name
         self.deadline = deadline  # time.monotonic() at which to stop, or None
         self.interrupt = interrupt

@@ -5,7 +5,9 @@ steps the killed run logged after it."""
 from __future__ import annotations
 
 import json
+import sys
 import time
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -168,12 +170,56 @@ def test_episode_returns_sum_each_env_s_episode_and_report_the_ended_ones_once()
 
 
 def progress_logger(monkeypatch, now: list[float], deadline=None, interactive=False) -> ProgressLogger:
-    """A ProgressLogger with only what its progress line reads, on a clock the test moves."""
+    """A ProgressLogger of 8 envs × 4 steps on each of 2 ranks, without a writer, on a clock the test
+    moves, printing to a terminal or not; 50 s trained so far, mean reward 1.5."""
     monkeypatch.setattr(time, "monotonic", lambda: now[0])
-    logger = ProgressLogger.__new__(ProgressLogger)  # rsl_rl's set-up (writer, code state) is not needed
-    logger.task_name, logger.deadline, logger._interactive = "go1-flat", deadline, interactive
-    logger.tot_time, logger._last_print, logger._mean_reward = 50.0, 0.0, 1.5
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: interactive)
+    logger = ProgressLogger(
+        log_dir=None,
+        cfg={"num_steps_per_env": 4, "algorithm": {}},
+        env_cfg={},
+        num_envs=8,
+        is_distributed=True,
+        gpu_world_size=2,
+        gpu_global_rank=0,
+        device="cpu",
+        task_name="go1-flat",
+        deadline=deadline,
+        interrupt=None,
+        log_git_diff=False,
+    )
+    logger.tot_time, logger._mean_reward = 50.0, 1.5
     return logger
+
+
+def test_each_iteration_logs_its_scalars_losses_and_rates_and_counts_every_rank_s_steps(monkeypatch, capsys):
+    logger = progress_logger(monkeypatch, [100.0])
+    logged, ended = [], []
+    logger.writer = SimpleNamespace(
+        add_scalar=lambda *row: logged.append(row), end_iteration=lambda: ended.append(1)
+    )
+    logger.tot_time = 0.0
+    for it, scalars in ((0, {"Train/mean_reward": 3.0}), (1, {})):
+        logger.log(it, 0, 2, 0.3, 0.1, {"value": 0.5}, 1e-3, torch.tensor([0.5, 1.5]), scalars)
+    # 4 steps × 8 envs × 2 ranks = 64 steps an iteration, in 0.3 s of collection and 0.1 s of learning
+    assert (logger.tot_timesteps, logger.tot_time) == (128, pytest.approx(0.8))
+    first = {tag: value for tag, value, step in logged if step == 0}
+    assert first == pytest.approx(
+        {
+            "Train/mean_reward": 3.0,
+            "Loss/value": 0.5,
+            "Loss/learning_rate": 1e-3,
+            "Policy/mean_std": 1.0,
+            "Perf/total_fps": 160,
+            "Perf/collection_time": 0.3,
+            "Perf/learning_time": 0.1,
+            "Perf/steps_per_s": 160.0,
+            "Perf/collection_steps_per_s": 64 / 0.3,
+        }
+    )
+    assert len(ended) == 2  # the writer is flushed once an iteration
+    last_line = capsys.readouterr().out.splitlines()[-1]
+    assert "reward     3.00" in last_line  # an iteration in which no episode ended keeps the last mean
 
 
 def test_the_progress_line_shows_the_iteration_rate_reward_and_eta(monkeypatch, capsys):
