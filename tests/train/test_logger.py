@@ -219,7 +219,7 @@ def test_each_iteration_logs_its_scalars_losses_and_rates_and_counts_every_rank_
     )
     assert len(ended) == 2  # the writer is flushed once an iteration
     last_line = capsys.readouterr().out.splitlines()[-1]
-    assert "reward     3.00" in last_line  # an iteration in which no episode ended keeps the last mean
+    assert "|     0.2k steps/s  reward     3.00" in last_line  # 160 steps/s; no episode ended: the last mean
 
 
 def test_the_progress_line_shows_the_iteration_rate_reward_and_eta(monkeypatch, capsys):
