@@ -141,8 +141,8 @@ class StandInWandb(SimpleNamespace):
     class Error(Exception):
         pass
 
-    def __init__(self, fail: str | None = None):
-        super().__init__(errors=SimpleNamespace(Error=self.Error), init_kwargs=None, fail=fail)
+    def __init__(self, fail: str | None = None, url: str | None = None):  # url: an online run's page
+        super().__init__(errors=SimpleNamespace(Error=self.Error), init_kwargs=None, fail=fail, url=url)
 
     @staticmethod
     def Settings(**options):  # wandb's name
@@ -152,9 +152,8 @@ class StandInWandb(SimpleNamespace):
         if self.fail is not None:
             raise self.Error(self.fail)
         self.init_kwargs = kwargs
-        return SimpleNamespace(
-            id=kwargs["id"], offline=True, dir=str(kwargs["dir"] / "wandb" / "offline-run-1" / "files")
-        )
+        folder = kwargs["dir"] / "wandb" / "offline-run-1" / "files"
+        return SimpleNamespace(id=kwargs["id"], offline=self.url is None, dir=str(folder), url=self.url)
 
 
 def test_the_sink_starts_the_run_s_own_w_and_b_run_and_names_where_it_is(tmp_path, monkeypatch, capsys):
@@ -178,6 +177,9 @@ def test_the_sink_starts_the_run_s_own_w_and_b_run_and_names_where_it_is(tmp_pat
     assert (
         capsys.readouterr().out == f"W&B run abcd1234 (offline, in {tmp_path / 'wandb' / 'offline-run-1'})\n"
     )
+    monkeypatch.setitem(sys.modules, "wandb", StandInWandb(url="https://wandb.ai/lab/p/runs/abcd1234"))
+    WandbSink(tmp_path, settings)  # online: where to watch it
+    assert capsys.readouterr().out == "W&B run abcd1234 (https://wandb.ai/lab/p/runs/abcd1234)\n"
 
 
 def test_a_w_and_b_that_does_not_start_is_one_line_saying_what_to_do(tmp_path, monkeypatch):
