@@ -27,6 +27,7 @@ case "$module" in
 esac
 mutmut="${MUTMUT:-mutmut}"
 command -v "$mutmut" >/dev/null || { echo "mutation.sh: no $mutmut: pip install -e '.[dev]'" >&2; exit 2; }
+mutmut="$(realpath -s "$(command -v "$mutmut")")"  # absolute: the script works in another folder
 
 # The tests that exercise each module, fast ones only (the CLI subprocess tests don't report which
 # functions they ran, so mutmut could not select them anyway).
@@ -68,9 +69,9 @@ echo "mutation.sh: $module, tests: $TESTS, at most $minutes min, in $work"
 export PYTHONPATH="$work/mutants" OMP_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE=1
 if [[ -n "${FRESH:-}" ]]; then
   # mutmut's own Python has the project's dependencies: the tests run under it either way
-  python="$(dirname "$(command -v "$mutmut")")/python"
+  python="$(dirname "$mutmut")/python"
   # shellcheck disable=SC2086  # TESTS is a list of paths
-  "$python" tools/mutation_fresh.py "$minutes" "${RERUN:-0}" $TESTS | tee mutants/last-run.log
+  "$python" tools/mutation_fresh.py "$minutes" "${RERUN:+1}" $TESTS | tee mutants/last-run.log
   for mutant in $(awk '/^survived: / {print $2}' mutants/last-run.log); do
     echo "=== $mutant"
     "$mutmut" show "$mutant" 2>/dev/null | tail -n +3

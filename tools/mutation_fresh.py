@@ -20,6 +20,7 @@ import contextlib
 import io
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -55,14 +56,27 @@ def generate_mutants() -> dict[str, str]:
 
 def run_tests(tests: list[str], mutant: str, timeout: float) -> tuple[int | None, str]:
     """pytest's exit code with `mutant` active ("" for none), None if it ran past `timeout`, and
-    the end of its output."""
+    the end of its output. Whatever it started is killed after it (a CLI that a mutant keeps from
+    stopping would slow every later mutant into a false timeout)."""
     env = {**os.environ, "MUTANT_UNDER_TEST": mutant, "PYTHONPATH": str(Path("mutants").resolve())}
     command = ["nice", "-n", "19", sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
-    try:
-        run = subprocess.run([*command, *tests], cwd="mutants", env=env, capture_output=True, timeout=timeout)
-        return run.returncode, run.stdout.decode(errors="replace")[-3000:]
-    except subprocess.TimeoutExpired:
-        return None, ""
+    with subprocess.Popen(
+        [*command, *tests],
+        cwd="mutants",
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,  # its own process group, with the CLI and torchrun processes it starts
+    ) as pytest:
+        try:
+            output, _ = pytest.communicate(timeout=timeout)
+            code: int | None = pytest.returncode
+        except subprocess.TimeoutExpired:
+            output, code = b"", None
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(pytest.pid, signal.SIGKILL)
+    return code, output.decode(errors="replace")[-3000:]
 
 
 def main(minutes: float, again: bool, tests: list[str]) -> None:
@@ -71,7 +85,9 @@ def main(minutes: float, again: bool, tests: list[str]) -> None:
     stored: dict[str, list[str]] = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     results = {name: verdict for name, (verdict, digest) in stored.items() if hashes.get(name) == digest}
     todo = [n for n in hashes if n not in results or (again and results[n] == SURVIVED)]
-    print(f"mutation_fresh.py: {len(todo)} of {len(hashes)} mutants to run, each in a fresh pytest")
+    print(
+        f"mutation_fresh.py: {len(todo)} of {len(hashes)} mutants to run, each in a fresh pytest", flush=True
+    )
 
     start = time.monotonic()
     clean, output = run_tests(tests, "", timeout=60 * minutes)
@@ -88,8 +104,11 @@ def main(minutes: float, again: bool, tests: list[str]) -> None:
         if code in NOT_RUN:
             sys.exit(f"mutation_fresh.py: pytest's {NOT_RUN[code]} for {name}: the tests did not run")
         results[name] = SURVIVED if code == 0 else TIMEOUT if code is None else CAUGHT
+        print(f"mutation_fresh.py: {results[name]} {name}", flush=True)
         stored = {n: [verdict, hashes[n]] for n, verdict in results.items()}
-        RESULTS.write_text(json.dumps(stored, indent=1, ensure_ascii=False) + "\n")
+        partial = RESULTS.with_suffix(".tmp")  # replaced whole: a stop mid-write keeps the last file
+        partial.write_text(json.dumps(stored, indent=1, ensure_ascii=False) + "\n")
+        os.replace(partial, RESULTS)
 
     tried = len(results)
     caught = sum(verdict != SURVIVED for verdict in results.values())

@@ -33,9 +33,9 @@ class Interrupted(Exception):
 
 
 class Interrupt:
-    """While entered (in the main thread), the first SIGINT or SIGTERM sets `signum`; the next one
-    raises `KeyboardInterrupt`. A signal the process ignores stays ignored. On exit the previous
-    handlers come back."""
+    """While entered (in the main thread, once: one per training run), the first SIGINT or SIGTERM
+    sets `signum`; the next one raises `KeyboardInterrupt`. A signal the process ignores stays
+    ignored. On exit the previous handlers come back."""
 
     DEFAULT = signal.SIGINT  # what a rank that got no signal reports when another rank did
 
@@ -59,7 +59,6 @@ class Interrupt:
     ) -> None:
         for signum, handler in self._previous.items():
             signal.signal(signum, handler)
-        self._previous = {}
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.signum is not None:

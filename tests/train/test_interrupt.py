@@ -95,14 +95,6 @@ def test_the_handler_only_records_the_first_signal_and_raises_on_the_second(ctrl
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the previous handlers are back
 
 
-def test_one_interrupt_serves_one_stretch_of_training_after_another():
-    interrupt = Interrupt()
-    for _ in range(2):
-        with interrupt:
-            assert signal.getsignal(signal.SIGTERM) == interrupt._handle
-        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
-
-
 def test_a_signal_the_process_ignores_stays_ignored():
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as in a background job
     try:

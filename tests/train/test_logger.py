@@ -27,15 +27,25 @@ from locomotion.train.logger import (
 from locomotion.train.wandb_sink import LoggerSettings
 
 
+def logger_clock(monkeypatch, now: list[float]) -> None:
+    """The logger module's clock reads `now[0]`; other modules (TensorBoard's threads) keep time's."""
+    monkeypatch.setattr(locomotion.train.logger, "time", SimpleNamespace(monotonic=lambda: now[0]))
+
+
 def _scalar_tags(run_dir) -> list[str]:
     events = EventAccumulator(str(run_dir))
     events.Reload()
     return events.Tags()["scalars"]
 
 
-def test_the_csv_and_tensorboard_get_each_scalar_and_the_clock_goes_on_from_the_killed_run(tmp_path):
+def test_the_csv_and_tensorboard_get_each_scalar_and_the_clock_goes_on_from_the_killed_run(
+    tmp_path, monkeypatch
+):
+    now = [5000.0]
+    logger_clock(monkeypatch, now)
     (tmp_path / METRICS_CSV).write_text("iteration,wall_time_s,tag,value\n4,100.000,Loss/value,0.5\n")
     writer = RunWriter(str(tmp_path), purge_step=5)
+    now[0] += 2.5
     writer.add_scalar("Loss/value", 0.25, 5)
     writer.add_scalar("Train/mean_reward/time", 7.0, 5)  # rsl_rl's copy indexed by wall-clock seconds
     writer.save_model(str(tmp_path / "model_5.pt"), 5)  # nothing to upload without W&B
@@ -45,11 +55,13 @@ def test_the_csv_and_tensorboard_get_each_scalar_and_the_clock_goes_on_from_the_
     assert list(series) == ["Loss/value"]  # one header, and no wall-clock copies
     [(iteration, wall_time, value)] = series["Loss/value"][1:]
     assert (iteration, value) == (5, 0.25)
-    assert 100.0 <= wall_time < 110.0  # training time: the downtime since the kill is left out
+    assert wall_time == 102.5  # training time: the downtime since the kill is left out
     assert _scalar_tags(tmp_path) == ["Loss/value"]
 
 
-def test_a_new_run_s_clock_starts_at_zero_as_does_one_resumed_before_it_logged(tmp_path):
+def test_a_new_run_s_clock_starts_at_zero_as_does_one_resumed_before_it_logged(tmp_path, monkeypatch):
+    now = [5000.0]
+    logger_clock(monkeypatch, now)
     for run_dir, csv_before in (
         (tmp_path / "new", None),
         (tmp_path / "resumed", "iteration,wall_time_s,tag,value\n"),
@@ -58,10 +70,11 @@ def test_a_new_run_s_clock_starts_at_zero_as_does_one_resumed_before_it_logged(t
         if csv_before is not None:
             (run_dir / METRICS_CSV).write_text(csv_before)  # what truncation leaves of a run killed early
         writer = RunWriter(str(run_dir))
+        now[0] += 2.5
         writer.add_scalar("Loss/value", 0.5, 0)
         writer.stop()
         [(_, wall_time, _)] = read_metrics(run_dir)["Loss/value"]
-        assert 0.0 <= wall_time < 0.5, run_dir.name
+        assert wall_time == 2.5, run_dir.name
 
 
 def test_a_w_and_b_run_s_writer_hands_w_and_b_its_scalars_and_checkpoints(tmp_path, monkeypatch):
@@ -172,7 +185,7 @@ def test_episode_returns_sum_each_env_s_episode_and_report_the_ended_ones_once()
 def progress_logger(monkeypatch, now: list[float], deadline=None, interactive=False) -> ProgressLogger:
     """A ProgressLogger of 8 envs × 4 steps on each of 2 ranks, without a writer, on a clock the test
     moves, printing to a terminal or not; 50 s trained so far, mean reward 1.5."""
-    monkeypatch.setattr(time, "monotonic", lambda: now[0])
+    logger_clock(monkeypatch, now)
     monkeypatch.setattr(sys.stdout, "isatty", lambda: interactive)
     logger = ProgressLogger(
         log_dir=None,
@@ -200,9 +213,9 @@ def test_each_iteration_logs_its_scalars_losses_and_rates_and_counts_every_rank_
     )
     logger.tot_time = 0.0
     for it, scalars in ((0, {"Train/mean_reward": 3.0}), (1, {})):
-        logger.log(it, 0, 2, 0.3, 0.1, {"value": 0.5}, 1e-3, torch.tensor([0.5, 1.5]), scalars)
-    # 4 steps × 8 envs × 2 ranks = 64 steps an iteration, in 0.3 s of collection and 0.1 s of learning
-    assert (logger.tot_timesteps, logger.tot_time) == (128, pytest.approx(0.8))
+        logger.log(it, 0, 2, 0.03, 0.01, {"value": 0.5}, 1e-3, torch.tensor([0.5, 1.5]), scalars)
+    # 4 steps × 8 envs × 2 ranks = 64 steps an iteration, in 0.03 s of collection and 0.01 s of learning
+    assert (logger.tot_timesteps, logger.tot_time) == (128, pytest.approx(0.08))
     first = {tag: value for tag, value, step in logged if step == 0}
     assert first == pytest.approx(
         {
@@ -210,16 +223,20 @@ def test_each_iteration_logs_its_scalars_losses_and_rates_and_counts_every_rank_
             "Loss/value": 0.5,
             "Loss/learning_rate": 1e-3,
             "Policy/mean_std": 1.0,
-            "Perf/total_fps": 160,
-            "Perf/collection_time": 0.3,
-            "Perf/learning_time": 0.1,
-            "Perf/steps_per_s": 160.0,
-            "Perf/collection_steps_per_s": 64 / 0.3,
+            "Perf/total_fps": 1600,
+            "Perf/collection_time": 0.03,
+            "Perf/learning_time": 0.01,
+            "Perf/steps_per_s": 1600.0,
+            "Perf/collection_steps_per_s": 64 / 0.03,
         }
     )
     assert len(ended) == 2  # the writer is flushed once an iteration
     last_line = capsys.readouterr().out.splitlines()[-1]
-    assert "|     0.2k steps/s  reward     3.00" in last_line  # 160 steps/s; no episode ended: the last mean
+    assert "|     1.6k steps/s  reward     3.00" in last_line  # no episode ended: the last mean reward
+
+    logger = progress_logger(monkeypatch, [100.0], deadline=100.0)  # the deadline, to the tick
+    with pytest.raises(BudgetReached):
+        logger.log(5, 0, 10, 0.03, 0.01, {"value": 0.5}, 1e-3, torch.ones(1), {})
 
 
 def test_the_progress_line_shows_the_iteration_rate_reward_and_eta(monkeypatch, capsys):
@@ -229,6 +246,13 @@ def test_the_progress_line_shows_the_iteration_rate_reward_and_eta(monkeypatch, 
     bar = "#" * 10 + "." * 10
     assert (
         capsys.readouterr().out == f"[go1-flat] it 5/10 |{bar}|   123.5k steps/s  reward     1.50  ETA 0:50\n"
+    )
+
+    logger = progress_logger(monkeypatch, now)
+    logger._print_progress(4, 3, 10, 123_456.0)  # resumed at 3: 2 of 7 done in 50 s, 125 s to go
+    bar = "#" * 6 + "." * 14
+    assert (
+        capsys.readouterr().out == f"[go1-flat] it 5/10 |{bar}|   123.5k steps/s  reward     1.50  ETA 2:05\n"
     )
 
     logger = progress_logger(monkeypatch, now, deadline=190.0)  # a budget: 90 s left after 50 s trained
