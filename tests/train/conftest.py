@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import types
 
 import pytest
@@ -44,3 +45,17 @@ def record_inputs(monkeypatch, owner, name: str) -> list:
 
     monkeypatch.setattr(owner, name, recording)
     return inputs
+
+
+def unlink_failing(monkeypatch, errors: dict[str, OSError]) -> None:
+    """`os.unlink` raises `errors[name]` for a file of that name (one that cannot be removed, or is
+    gone before its turn) and removes the others."""
+    real_unlink = os.unlink
+
+    def unlink(target, *args, **kwargs):
+        name = os.path.basename(os.fspath(target))
+        if name in errors:
+            raise errors[name]
+        real_unlink(target, *args, **kwargs)
+
+    monkeypatch.setattr(os, "unlink", unlink)

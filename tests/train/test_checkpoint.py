@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 import torch
 
@@ -20,6 +18,7 @@ from locomotion.train.checkpoint import (
     restore_state,
     save_atomic,
 )
+from tests.train.conftest import unlink_failing
 
 
 def raw_checkpoint(path) -> dict:
@@ -129,13 +128,6 @@ def test_restoring_goes_on_at_the_next_iteration_or_names_why_the_state_does_not
 def test_the_partial_saves_a_kill_left_go_and_the_checkpoints_stay(tmp_path, monkeypatch):
     for name in ("model_4.pt", ".model_5.pt.k2j4.tmp", ".metrics.csv.x81q.tmp", ".model_6.pt.gone.tmp"):
         (tmp_path / name).write_bytes(b"")
-    real_unlink = os.unlink
-
-    def unlink(target, *args, **kwargs):  # one is gone before its turn (another process removed it)
-        if os.path.basename(target) == ".model_6.pt.gone.tmp":
-            raise FileNotFoundError(target)
-        real_unlink(target, *args, **kwargs)
-
-    monkeypatch.setattr(os, "unlink", unlink)
+    unlink_failing(monkeypatch, {".model_6.pt.gone.tmp": FileNotFoundError("removed by another process")})
     remove_partial_saves(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [".model_6.pt.gone.tmp", "model_4.pt"]

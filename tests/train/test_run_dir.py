@@ -3,11 +3,10 @@ the run added goes from a folder that was there before."""
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
 from locomotion.train.run_dir import new_run_dir
+from tests.train.conftest import unlink_failing
 
 
 def test_a_run_that_fails_before_a_checkpoint_leaves_nothing(tmp_path):
@@ -48,17 +47,9 @@ def test_the_run_s_own_error_comes_through_a_cleanup_that_cannot_remove_everythi
     path = tmp_path / "run"
     if existed:
         path.mkdir()
-    real_unlink = os.unlink
-
-    def unlink(target, *args, **kwargs):
-        name = os.path.basename(os.fspath(target))
-        if name == "locked":
-            raise PermissionError(f"cannot remove {name}")
-        if name == "gone":
-            raise FileNotFoundError(f"no {name}")
-        real_unlink(target, *args, **kwargs)
-
-    monkeypatch.setattr(os, "unlink", unlink)
+    unlink_failing(
+        monkeypatch, {"locked": PermissionError("cannot remove locked"), "gone": FileNotFoundError("gone")}
+    )
     with pytest.raises(RuntimeError, match="diverged"), new_run_dir(path):
         (path / "config.json").write_text("{}")
         (path / "events").mkdir()
