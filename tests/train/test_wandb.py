@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 from wandb.proto import wandb_internal_pb2
 
@@ -153,7 +154,31 @@ class StandInWandb(SimpleNamespace):
             raise self.Error(self.fail)
         self.init_kwargs = kwargs
         folder = kwargs["dir"] / "wandb" / "offline-run-1" / "files"
-        return SimpleNamespace(id=kwargs["id"], offline=self.url is None, dir=str(folder), url=self.url)
+        self.run = StandInRun(id=kwargs["id"], offline=self.url is None, dir=str(folder), url=self.url)
+        return self.run
+
+    class Artifact(SimpleNamespace):
+        def __init__(self, name: str, type: str):  # wandb's names
+            super().__init__(name=name, type=type, files=[])
+
+        def add_file(self, path: str) -> None:
+            self.files.append(path)
+
+
+class StandInRun(SimpleNamespace):
+    """A W&B run that records what is logged to it, in order."""
+
+    def __init__(self, **fields):
+        super().__init__(**fields, calls=[])
+
+    def log(self, data: dict, step: int) -> None:
+        self.calls.append(("log", dict(data), step))
+
+    def log_artifact(self, artifact, aliases: list[str]) -> None:
+        self.calls.append(("artifact", artifact.name, artifact.type, artifact.files, aliases))
+
+    def finish(self) -> None:
+        self.calls.append(("finish",))
 
 
 def test_the_sink_starts_the_run_s_own_w_and_b_run_and_names_where_it_is(tmp_path, monkeypatch, capsys):
@@ -195,3 +220,31 @@ def test_a_w_and_b_that_does_not_start_is_one_line_saying_what_to_do(tmp_path, m
     monkeypatch.setitem(sys.modules, "wandb", StandInWandb(fail=""))  # an error without a message
     with pytest.raises(UserInputError, match=r"^W&B did not start: Error \(run `wandb login`"):
         WandbSink(tmp_path, settings)
+
+
+def test_the_sink_logs_an_iteration_s_scalars_together_and_uploads_checkpoints_when_asked(
+    tmp_path, monkeypatch
+):
+    for name in ("config", "run"):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"name": "go1-flat"}))
+    wandb = StandInWandb()
+    monkeypatch.setitem(sys.modules, "wandb", wandb)
+    sink = WandbSink(tmp_path, LoggerSettings(wandb_id="abcd1234", wandb_checkpoints=True))
+    sink.flush()  # nothing gathered: nothing logged
+    sink.add_scalar("Loss/value", 1, step=3)
+    sink.add_scalar("Train/mean_reward", np.float32(2.5), step=3)
+    sink.flush()
+    sink.flush()
+    sink.save_checkpoint(tmp_path / "model_3.pt", iteration=3)
+    sink.add_scalar("Loss/value", 0.5, step=4)
+    sink.close()  # what is gathered goes out before the run ends
+    assert wandb.run.calls == [
+        ("log", {"Loss/value": 1.0, "Train/mean_reward": 2.5}, 3),
+        ("artifact", "abcd1234-model", "model", [str(tmp_path / "model_3.pt")], ["latest", "iteration_3"]),
+        ("log", {"Loss/value": 0.5}, 4),
+        ("finish",),
+    ]
+    assert all(type(v) is float for v in wandb.run.calls[0][1].values())  # plain floats, not numpy's
+    sink = WandbSink(tmp_path, LoggerSettings(wandb_id="abcd1234"))  # checkpoints not asked for
+    sink.save_checkpoint(tmp_path / "model_3.pt", iteration=3)
+    assert wandb.run.calls == []
