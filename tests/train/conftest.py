@@ -2,12 +2,29 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import types
+from pathlib import Path
 
 import pytest
 
+from locomotion.config import TaskConfig, load_task
 from locomotion.train.logger import RunWriter
+from locomotion.train.runner import TrainRequest
+from tests.conftest import FAST_PPO
+
+
+@pytest.fixture(scope="session")
+def fast_task() -> TaskConfig:
+    """go1-flat with FAST_PPO's small networks and rollouts."""
+    return load_task("go1-flat", tuple(word for word in FAST_PPO if word != "--set"))
+
+
+def train_request(task: TaskConfig, run_dir: Path, **changes) -> TrainRequest:
+    """What `locomotion train` asks for: 8 worlds on the CPU, seed 0, 2 iterations, unless `changes`
+    say otherwise."""
+    return dataclasses.replace(TrainRequest(task, run_dir, 8, "cpu", 0, 2, None), **changes)
 
 
 @pytest.fixture

@@ -1,7 +1,10 @@
-"""A checkpoint's meta (`CheckpointMeta`): written as plain data, read back checked, and format 1
-(before the spec was kept) upgraded on read; the partial saves a kill leaves are cleared."""
+"""Checkpoints: a run's listed newest first, loaded safely or refused in one line; their meta
+(`CheckpointMeta`) written as plain data, read back checked, and format 1 (before the spec was kept)
+upgraded on read; the partial saves a kill leaves are cleared."""
 
 from __future__ import annotations
+
+import zipfile
 
 import pytest
 import torch
@@ -13,7 +16,11 @@ from locomotion.policy import bundled_policy
 from locomotion.train.checkpoint import (
     CHECKPOINT_FORMAT,
     CheckpointMeta,
+    checkpoints,
+    iteration_of,
+    latest_checkpoint,
     load_checkpoint,
+    newest_readable_checkpoint,
     remove_partial_saves,
     restore_state,
     save_atomic,
@@ -23,6 +30,97 @@ from tests.train.conftest import unlink_failing
 
 def raw_checkpoint(path) -> dict:
     return torch.load(path, weights_only=True)
+
+
+@pytest.fixture(scope="module")
+def format_2_checkpoint() -> dict:
+    """The bundled go1-flat policy's checkpoint as this format saves it: its format-1 meta upgraded."""
+    path = bundled_policy("go1-flat")
+    return raw_checkpoint(path) | {"meta": load_checkpoint(path)["meta"].to_dict()}
+
+
+def test_a_run_s_checkpoints_are_listed_newest_first_by_iteration(tmp_path):
+    for name in (
+        "model_2.pt",
+        "model_10.pt",
+        "model_1.pt",
+        "model_x.pt",
+        "model_3_old.pt",
+        ".model_5.pt.k2.tmp",
+    ):
+        (tmp_path / name).write_bytes(b"")
+    assert checkpoints(tmp_path) == [tmp_path / f"model_{i}.pt" for i in (10, 2, 1)]  # 10 after 2, not before
+    assert latest_checkpoint(tmp_path) == tmp_path / "model_10.pt"
+    assert iteration_of(tmp_path / "model_10.pt") == 10
+    with pytest.raises(AssertionError, match=r"^not a checkpoint's name: model_x\.pt$"):
+        iteration_of(tmp_path / "model_x.pt")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert checkpoints(empty) == []
+    with pytest.raises(UserInputError) as error:
+        latest_checkpoint(empty)
+    assert str(error.value) == f"No checkpoint (model_<iteration>.pt) in {empty}"
+
+
+def test_the_newest_checkpoint_that_loads_is_found_with_why_newer_ones_were_skipped(
+    tmp_path, format_2_checkpoint
+):
+    assert newest_readable_checkpoint(tmp_path, "cpu") is None  # no checkpoint at all
+    save_atomic(format_2_checkpoint, tmp_path / "model_2.pt")
+    (tmp_path / "model_3.pt").write_bytes(b"cut short")
+    (tmp_path / "model_1.pt").write_bytes(b"older, never read")
+    path, checkpoint, skipped = newest_readable_checkpoint(tmp_path, "meta")
+    assert path == tmp_path / "model_2.pt" and checkpoint["iter"] == format_2_checkpoint["iter"]
+    assert checkpoint["meta"] == CheckpointMeta.from_dict(format_2_checkpoint["meta"], "the bundled policy")
+    assert {t.device.type for t in checkpoint["actor_state_dict"].values()} == {"meta"}  # where it was asked
+    unreadable = "is not a readable checkpoint (corrupt, empty, or holding objects other than tensors"
+    (skip_3,) = skipped
+    assert skip_3.startswith(f"Skipped model_3.pt: {tmp_path / 'model_3.pt'} {unreadable}")
+    (tmp_path / "model_2.pt").write_bytes(b"")
+    (tmp_path / "model_1.pt").unlink()
+    with pytest.raises(UserInputError) as error:
+        newest_readable_checkpoint(tmp_path, "cpu")
+    message = str(error.value)
+    assert message.startswith(f"No readable checkpoint in {tmp_path}: Skipped model_3.pt: ")
+    assert f"; Skipped model_2.pt: {tmp_path / 'model_2.pt'} {unreadable}" in message
+
+
+def test_a_checkpoint_loads_where_asked_and_anything_else_is_one_clear_error(tmp_path, format_2_checkpoint):
+    path = tmp_path / "model_7.pt"
+    save_atomic(format_2_checkpoint, path)
+    checkpoint = load_checkpoint(path, map_location="meta")
+    assert {t.device.type for t in checkpoint["actor_state_dict"].values()} == {"meta"}
+    assert isinstance(checkpoint["meta"], CheckpointMeta)
+    loaded = load_checkpoint(path)
+    assert {t.device.type for t in loaded["actor_state_dict"].values()} == {"cpu"}  # by default
+    save_atomic(loaded, tmp_path / "model_8.pt")  # a loaded checkpoint saves its meta as plain data again
+    assert raw_checkpoint(tmp_path / "model_8.pt")["meta"] == format_2_checkpoint["meta"]
+    corrupt, foreign, no_meta, a_list = (
+        tmp_path / f"{name}.pt" for name in ("corrupt", "foreign", "no_meta", "a_list")
+    )
+    corrupt.write_bytes(b"not a zip file at all")
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    torch.save({"actor_state_dict": {}}, no_meta)
+    torch.save([format_2_checkpoint], a_list)
+    exported, older_export = tmp_path / "policy.pt2", tmp_path / "policy.pt"
+    for archive, member in ((exported, "policy/archive_format"), (older_export, "policy/code/__torch__.py")):
+        with zipfile.ZipFile(archive, "w") as zip_file:
+            zip_file.writestr(member, "")
+    errors = {
+        tmp_path: f"{tmp_path} is a directory; give a checkpoint file (model_<iteration>.pt)",
+        tmp_path / "model_9.pt": f"Checkpoint not found: {tmp_path / 'model_9.pt'}",
+        exported: f"{exported} is an exported policy, not a training checkpoint",
+        older_export: f"{older_export} is an exported policy, not a training checkpoint",
+        corrupt: f"{corrupt} is not a readable checkpoint (corrupt, empty, or holding objects other than "
+        "tensors and plain data, which are never unpickled)",
+        foreign: f"{foreign} is not a locomotion checkpoint (no actor_state_dict or meta)",
+        no_meta: f"{no_meta} is not a locomotion checkpoint (no actor_state_dict or meta)",
+        a_list: f"{a_list} is not a locomotion checkpoint (no actor_state_dict or meta)",
+    }
+    for bad, message in errors.items():
+        with pytest.raises(UserInputError) as error:
+            load_checkpoint(str(bad))  # a path as text, as the CLI gives it
+        assert str(error.value) == message
 
 
 def test_the_meta_reads_back_as_written_and_holds_the_exported_spec(trained_run, tmp_path):
@@ -57,8 +155,10 @@ def test_the_meta_reads_back_as_written_and_holds_the_exported_spec(trained_run,
         ),
     ],
 )
-def test_a_meta_of_another_format_or_broken_is_one_clear_error(trained_run, tmp_path, change, message):
-    checkpoint = raw_checkpoint(trained_run / "model_1.pt")
+def test_a_meta_of_another_format_or_broken_is_one_clear_error(
+    format_2_checkpoint, tmp_path, change, message
+):
+    checkpoint = format_2_checkpoint
     path = tmp_path / "model_1.pt"
     save_atomic(checkpoint | {"meta": change(checkpoint["meta"])}, path)
     with pytest.raises(UserInputError, match=f"{path}.*{message}"):
@@ -94,8 +194,8 @@ def test_a_format_1_checkpoint_whose_robot_changed_is_refused(tmp_path):
         load_checkpoint(path)
 
 
-def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(trained_run, tmp_path):
-    checkpoint = raw_checkpoint(trained_run / "model_1.pt")
+def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(format_2_checkpoint, tmp_path):
+    checkpoint = format_2_checkpoint
     meta = checkpoint["meta"] | {"spec": checkpoint["meta"]["spec"] | {"algo": "dqn"}}
     path = tmp_path / "model_1.pt"
     save_atomic(checkpoint | {"meta": meta}, path)
@@ -106,8 +206,11 @@ def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(trained_r
         load_checkpoint(path)
 
 
-def test_restoring_goes_on_at_the_next_iteration_or_names_why_the_state_does_not_fit(trained_run):
-    path = trained_run / "model_1.pt"
+def test_restoring_goes_on_at_the_next_iteration_or_names_why_the_state_does_not_fit(
+    format_2_checkpoint, tmp_path
+):
+    path = tmp_path / "model_1.pt"
+    save_atomic(format_2_checkpoint, path)
     checkpoint = load_checkpoint(path)
     loaded = []
     assert restore_state(checkpoint, path, "ppo", loaded.append) == checkpoint["iter"] + 1

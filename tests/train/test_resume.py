@@ -1,4 +1,5 @@
-"""A run killed with SIGKILL resumes from its last checkpoint, with nothing in its directory corrupted."""
+"""A run killed with SIGKILL resumes from its last checkpoint, with nothing in its directory corrupted;
+a resume goes on from the newest readable checkpoint, with its curricula, or starts over."""
 
 from __future__ import annotations
 
@@ -10,11 +11,15 @@ import subprocess
 import sys
 import time
 
+import pytest
 import torch
 
 from locomotion.cli import main
-from locomotion.train.checkpoint import latest_checkpoint, load_checkpoint
+from locomotion.config import read_config
+from locomotion.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
+from locomotion.train.runner import train
 from tests.conftest import logged_iterations, run_cli
+from tests.train.conftest import train_request
 
 UPDATES_PER_ITERATION = 5 * 4  # PPO epochs × mini-batches
 
@@ -85,9 +90,17 @@ def test_resume_after_sigkill(tmp_path):
     assert seconds == sorted(seconds)
 
 
-def test_resume_falls_back_past_an_unreadable_checkpoint(trained_run, tmp_path, capsys):
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory, fast_task):
+    """A 2-iteration run of small networks, trained in process."""
+    run_dir = tmp_path_factory.mktemp("short") / "run"
+    train(train_request(fast_task, run_dir))
+    return run_dir
+
+
+def test_resume_falls_back_past_an_unreadable_checkpoint(short_run, tmp_path, capsys):
     run_dir = tmp_path / "run"
-    shutil.copytree(trained_run, run_dir)
+    shutil.copytree(short_run, run_dir)
     newest = run_dir / "model_1.pt"
     newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])  # as a full disk leaves it
     assert main(["train", "--resume", str(run_dir), "--iterations", "1", "--device", "cpu"]) == 0
@@ -101,12 +114,36 @@ def test_resume_falls_back_past_an_unreadable_checkpoint(trained_run, tmp_path, 
     assert logged_iterations(run_dir) == [0, 1]
 
 
-def test_resume_of_a_run_killed_before_its_first_checkpoint_starts_over(trained_run, tmp_path, capsys):
+def test_resume_of_a_run_killed_before_its_first_checkpoint_starts_over(short_run, tmp_path, capsys):
     run_dir = tmp_path / "run"
-    shutil.copytree(trained_run, run_dir)
+    shutil.copytree(short_run, run_dir)
     for checkpoint in run_dir.glob("model_*.pt"):
         checkpoint.unlink()
     assert main(["train", "--resume", str(run_dir), "--iterations", "1", "--device", "cpu"]) == 0
     assert f"{run_dir} holds no checkpoint yet: starting over at iteration 0" in capsys.readouterr().out
     assert load_checkpoint(run_dir / "model_0.pt")["iter"] == 0
     assert logged_iterations(run_dir) == [0]  # the killed run's rows are gone
+
+
+def test_a_resume_goes_on_with_the_checkpoint_s_curricula_and_clears_the_killed_run_s_traces(
+    short_run, tmp_path, capsys, recording_writer
+):
+    run_dir = tmp_path / "run"
+    shutil.copytree(short_run, run_dir)
+    checkpoint = load_checkpoint(run_dir / "model_1.pt")
+    halved = checkpoint["curricula"]["command_ranges"] / 2  # as if the command curriculum had moved
+    save_atomic(checkpoint | {"curricula": {"command_ranges": halved}}, run_dir / "model_1.pt")
+    (run_dir / ".model_2.pt.x1.tmp").write_bytes(b"half a checkpoint")
+    resume = train_request(read_config(run_dir / "config.json"), run_dir, iterations=1, resume=True)
+    train(resume)
+    resumed = load_checkpoint(run_dir / "model_2.pt")
+    assert resumed["iter"] == 2 and torch.equal(resumed["curricula"]["command_ranges"], halved)
+    assert not list(run_dir.glob(".*.tmp"))  # the partial save of the killed run is gone
+    assert recording_writer.made == [2]  # TensorBoard hides what the killed run logged from iteration 2 on
+    assert f"Resuming {run_dir} from model_1.pt: iteration 2" in capsys.readouterr().out
+
+    del resumed["curricula"]  # as checkpoints were written before they held them
+    save_atomic(resumed, run_dir / "model_2.pt")
+    train(resume)
+    assert "model_2.pt holds no curriculum state: the curricula start over" in capsys.readouterr().out
+    assert logged_iterations(run_dir) == [0, 1, 2, 3]

@@ -1,0 +1,112 @@
+"""`train` in process, as the CLI calls it: what a new run's directory holds, a seed that reproduces
+its policy, a time budget counted in minutes from the start, a signal's checkpoint (resumes:
+test_resume.py)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from types import SimpleNamespace
+
+import pytest
+import torch
+
+from locomotion.config import load_task, read_config
+from locomotion.train import runner
+from locomotion.train.checkpoint import load_checkpoint
+from locomotion.train.interrupt import Interrupt, Interrupted
+from locomotion.train.on_policy import OnPolicyRunner
+from locomotion.train.runner import train
+from tests.train.conftest import train_request
+from tests.train.test_off_policy import small
+
+
+def test_a_new_run_holds_its_task_its_run_info_and_a_checkpoint_per_iteration(
+    fast_task, tmp_path, monkeypatch, capsys
+):
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True)  # the progress line is redrawn in place
+    run_dir = tmp_path / "run"
+    assert train(train_request(fast_task, run_dir, seed=3)) == run_dir / "model_1.pt"
+    assert json.loads((run_dir / "run.json").read_text()) == {
+        "algo": "ppo",
+        "task": "go1-flat",
+        "seed": 3,
+        "num_envs": 8,
+        "world_size": 1,
+        "device": "cpu",
+        "graph": False,  # CUDA graphs only on CUDA
+        "logging": {
+            "logger": "tensorboard",
+            "wandb_project": "locomotion",
+            "wandb_entity": None,
+            "wandb_checkpoints": False,
+            "wandb_id": None,
+        },
+    }
+    assert read_config(run_dir / "config.json") == fast_task
+    assert [load_checkpoint(run_dir / f"model_{i}.pt")["iter"] for i in (0, 1)] == [0, 1]
+    out = capsys.readouterr().out
+    assert out.startswith("\r[go1-flat] it 1/2 ") and out.endswith(" ETA 0:00\n")  # the shell's prompt below
+
+
+def test_the_same_seed_trains_the_same_policy_whatever_came_before(fast_task, tmp_path):
+    weights = []
+    for i, seed in enumerate((0, 0, 1)):
+        torch.manual_seed(100 + i)  # the global generator's state before a run must not matter
+        checkpoint = train(train_request(fast_task, tmp_path / f"run{i}", seed=seed, iterations=1))
+        weights.append(load_checkpoint(checkpoint)["actor_state_dict"]["mlp.0.weight"])
+    assert torch.equal(weights[0], weights[1]) and not torch.equal(weights[0], weights[2])
+
+
+@pytest.mark.parametrize(("budget_left_s", "iterations", "last"), [(-1, None, 0), (8, 2, 1)])
+def test_a_minutes_budget_counts_from_the_start(
+    fast_task, tmp_path, monkeypatch, recording_writer, budget_left_s, iterations, last
+):
+    """A 10-minute budget on a clock that says 10 minutes minus `budget_left_s` have passed: one ran
+    out stops PPO after its first iteration, which is saved; one with time left lets it finish."""
+    now = time.monotonic()
+    monkeypatch.setattr(runner, "time", SimpleNamespace(monotonic=lambda: now - 600 + budget_left_s))
+    run_dir = tmp_path / "run"
+    assert (
+        train(train_request(fast_task, run_dir, iterations=iterations, minutes=10.0))
+        == run_dir / f"model_{last}.pt"
+    )
+    assert sorted(p.name for p in run_dir.glob("model_*.pt")) == [f"model_{i}.pt" for i in range(last + 1)]
+    assert load_checkpoint(run_dir / f"model_{last}.pt")["iter"] == last
+    assert recording_writer.stops >= 1  # TensorBoard's writer is closed however the run ended
+
+
+class SignalledAtStart(Interrupt):
+    """An Interrupt that heard SIGTERM before the first iteration."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.signum = signal.SIGTERM
+
+
+@pytest.mark.parametrize("algo", ["ppo", "td3"])
+def test_a_signal_stops_after_the_iteration_and_names_its_checkpoint(fast_task, tmp_path, monkeypatch, algo):
+    monkeypatch.setattr(runner, "Interrupt", SignalledAtStart)
+    run_dir = tmp_path / "run"
+    task = fast_task if algo == "ppo" else load_task("go1-flat", small("td3"))
+    with pytest.raises(Interrupted) as stop:
+        train(train_request(task, run_dir, iterations=5, algo=algo))
+    assert (stop.value.iteration, stop.value.signum) == (0, signal.SIGTERM)
+    assert stop.value.checkpoint == run_dir / "model_0.pt"
+    assert load_checkpoint(run_dir / "model_0.pt")["iter"] == 0
+    assert [p.name for p in run_dir.glob("model_*.pt")] == ["model_0.pt"]
+
+
+def test_episodes_start_at_random_lengths_so_their_timeouts_spread(fast_task, tmp_path, monkeypatch):
+    asked = []
+    learn = OnPolicyRunner.learn
+
+    def recording_learn(self, iterations, **options):
+        asked.append((iterations, options))
+        return learn(self, iterations, **options)
+
+    monkeypatch.setattr(OnPolicyRunner, "learn", recording_learn)
+    train(train_request(fast_task, tmp_path / "run", iterations=1))
+    assert asked == [(1, {"init_at_random_ep_len": True})]
