@@ -110,3 +110,23 @@ def test_episodes_start_at_random_lengths_so_their_timeouts_spread(fast_task, tm
     monkeypatch.setattr(OnPolicyRunner, "learn", recording_learn)
     train(train_request(fast_task, tmp_path / "run", iterations=1))
     assert asked == [(1, {"init_at_random_ep_len": True})]
+
+
+def test_a_run_that_fails_before_its_first_checkpoint_leaves_no_folder_and_a_resume_keeps_its_run(
+    fast_task, tmp_path, monkeypatch
+):
+    run_dir = tmp_path / "run"
+    train(train_request(fast_task, run_dir, iterations=1))
+    kept = sorted(p.name for p in run_dir.iterdir())
+
+    def diverging(self, iterations, **options):
+        raise RuntimeError("diverged")
+
+    monkeypatch.setattr(OnPolicyRunner, "learn", diverging)
+    new_run = tmp_path / "new"
+    with pytest.raises(RuntimeError, match="diverged"):
+        train(train_request(fast_task, new_run))
+    assert not new_run.exists()  # nothing to trip over when the user tries again
+    with pytest.raises(RuntimeError, match="diverged"):
+        train(train_request(fast_task, run_dir, resume=True))
+    assert sorted(p.name for p in run_dir.iterdir()) == kept  # a resumed run's folder is never removed
