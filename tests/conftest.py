@@ -124,6 +124,16 @@ def logged_iterations(run_dir: Path, tag: str = "Loss/value") -> list[int]:
     return [int(row["iteration"]) for row in csv.DictReader(lines) if row["tag"] == tag]
 
 
+class RunsCode:
+    """Unpickling this creates the file `marker`: what a checkpoint from someone else must never do."""
+
+    def __init__(self, marker: Path):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
 @pytest.fixture(scope="session")
 def trained_run(tmp_path_factory) -> Path:
     """A 2-iteration go1-flat run on the CPU, shared by the tests of what uses its checkpoint."""

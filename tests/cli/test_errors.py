@@ -18,7 +18,7 @@ from locomotion.cli import EXIT_BROKEN_PIPE, build_parser, main
 from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.logger import ProgressLogger
-from tests.conftest import run_cli
+from tests.conftest import RunsCode, run_cli
 
 
 def assert_one_line_error(result, command: str, message: str) -> None:
@@ -116,12 +116,7 @@ def test_corrupt_and_foreign_checkpoints(tmp_path):
 def test_a_pickle_that_runs_code_is_refused(tmp_path):
     evil = tmp_path / "evil.pt"
     marker = tmp_path / "ran"
-
-    class Payload:
-        def __reduce__(self):
-            return (open, (str(marker), "w"))
-
-    torch.save({"actor_state_dict": Payload(), "meta": {}}, evil)
+    torch.save({"actor_state_dict": RunsCode(marker), "meta": {}}, evil)
     assert_one_line_error(run_cli("export", evil), "export", "is not a readable checkpoint")
     assert not marker.exists()
 

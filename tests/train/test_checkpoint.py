@@ -25,6 +25,7 @@ from locomotion.train.checkpoint import (
     restore_state,
     save_atomic,
 )
+from tests.conftest import RunsCode
 from tests.train.conftest import unlink_failing
 
 
@@ -95,12 +96,12 @@ def test_a_checkpoint_loads_where_asked_and_anything_else_is_one_clear_error(tmp
     assert {t.device.type for t in loaded["actor_state_dict"].values()} == {"cpu"}  # by default
     save_atomic(loaded, tmp_path / "model_8.pt")  # a loaded checkpoint saves its meta as plain data again
     assert raw_checkpoint(tmp_path / "model_8.pt")["meta"] == format_2_checkpoint["meta"]
-    corrupt, foreign, no_meta, a_list = (
-        tmp_path / f"{name}.pt" for name in ("corrupt", "foreign", "no_meta", "a_list")
-    )
+    names = ("corrupt", "foreign", "no_meta", "no_actor", "a_list")
+    corrupt, foreign, no_meta, no_actor, a_list = (tmp_path / f"{name}.pt" for name in names)
     corrupt.write_bytes(b"not a zip file at all")
     torch.save({"weights": torch.zeros(3)}, foreign)
     torch.save({"actor_state_dict": {}}, no_meta)
+    torch.save({"meta": format_2_checkpoint["meta"]}, no_actor)
     torch.save([format_2_checkpoint], a_list)
     exported, older_export = tmp_path / "policy.pt2", tmp_path / "policy.pt"
     for archive, member in ((exported, "policy/archive_format"), (older_export, "policy/code/__torch__.py")):
@@ -115,6 +116,7 @@ def test_a_checkpoint_loads_where_asked_and_anything_else_is_one_clear_error(tmp
         "tensors and plain data, which are never unpickled)",
         foreign: f"{foreign} is not a locomotion checkpoint (no actor_state_dict or meta)",
         no_meta: f"{no_meta} is not a locomotion checkpoint (no actor_state_dict or meta)",
+        no_actor: f"{no_actor} is not a locomotion checkpoint (no actor_state_dict or meta)",
         a_list: f"{a_list} is not a locomotion checkpoint (no actor_state_dict or meta)",
     }
     for bad, message in errors.items():
@@ -234,3 +236,14 @@ def test_the_partial_saves_a_kill_left_go_and_the_checkpoints_stay(tmp_path, mon
     unlink_failing(monkeypatch, {".model_6.pt.gone.tmp": FileNotFoundError("removed by another process")})
     remove_partial_saves(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [".model_6.pt.gone.tmp", "model_4.pt"]
+
+
+def test_a_checkpoint_never_runs_code_even_where_torch_s_safe_default_is_turned_off(tmp_path, monkeypatch):
+    monkeypatch.setenv(
+        "TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD", "1"
+    )  # torch.load then unpickles anything unless told
+    evil, marker = tmp_path / "model_0.pt", tmp_path / "ran"
+    torch.save({"actor_state_dict": RunsCode(marker), "meta": {}}, evil)
+    with pytest.raises(UserInputError, match="is not a readable checkpoint"):
+        load_checkpoint(evil)
+    assert not marker.exists()

@@ -4,6 +4,7 @@ steps the killed run logged after it."""
 
 from __future__ import annotations
 
+import io
 import json
 import sys
 import time
@@ -261,13 +262,33 @@ def test_the_progress_line_shows_the_iteration_rate_reward_and_eta(monkeypatch, 
     bar = "#" * 7 + "." * 13  # 50 / (50 + 90) of the time
     assert capsys.readouterr().out == f"[go1-flat] it 4 |{bar}|     2.0k steps/s  reward        -  ETA 1:30\n"
 
+    logger = progress_logger(monkeypatch, now, deadline=150.0)  # as much time left as trained
+    logger._print_progress(4, 0, 10, 2_000.0)
+    assert f"|{'#' * 10}{'.' * 10}|" in capsys.readouterr().out
+
     logger = progress_logger(monkeypatch, now, deadline=95.0)  # past it: the iteration under way finishes
     logger._print_progress(5, 0, 10, 2_000.0)
     assert capsys.readouterr().out.endswith(f"|{'#' * 20}|     2.0k steps/s  reward     1.50  ETA 0:00\n")
+    logger.tot_time = 0.0  # a budget spent before any iteration took time: full, not 0 / 0
+    logger._print_progress(0, 0, 10, 2_000.0)
+    assert f"|{'#' * 20}|" in capsys.readouterr().out
 
     logger = progress_logger(monkeypatch, now, interactive=True)  # a terminal: one line, redrawn
     logger._print_progress(4, 0, 10, 123_456.0)
-    assert capsys.readouterr().out.startswith("\r[go1-flat] it 5/10 |")
+    bar = "#" * 10 + "." * 10
+    assert (
+        capsys.readouterr().out == f"\r[go1-flat] it 5/10 |{bar}|   123.5k steps/s  reward     1.50  ETA 0:50"
+    )
+
+
+@pytest.mark.parametrize("interactive", [False, True])
+def test_the_progress_line_reaches_a_pipe_at_once(monkeypatch, interactive):
+    """Written through to a buffered stdout (a log file, `| tee`), not left in its buffer."""
+    written = io.BytesIO()
+    monkeypatch.setattr(sys, "stdout", io.TextIOWrapper(written, encoding="utf-8"))
+    logger = progress_logger(monkeypatch, [100.0], interactive=interactive)
+    logger._print_progress(4, 0, 10, 123_456.0)
+    assert b"[go1-flat] it 5/10 |" in written.getvalue()
 
 
 def test_the_progress_line_is_printed_every_10_s_and_at_the_first_and_last_iteration(monkeypatch, capsys):
