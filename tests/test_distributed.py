@@ -1,7 +1,10 @@
-"""Two CPU processes over gloo, as torchrun starts them: networks stay identical across ranks."""
+"""Two CPU processes over gloo, as torchrun starts them: networks stay identical across ranks; and
+the collectives of locomotion.distributed on values worked by hand, in two spawned ranks and in one
+process."""
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -9,8 +12,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from locomotion import distributed
 from locomotion.train.logger import read_metrics
 from tests.conftest import run_cli
+from tests.distributed_collectives import collective_checks
 
 WORKER = Path(__file__).with_name("distributed_worker.py")
 
@@ -64,3 +69,25 @@ def test_gpus_needs_that_many_cuda_devices():
     assert result.returncode == 2 and "--gpus 64 needs 64 CUDA devices" in result.stderr
     result = run_cli("train", "go1-flat", "--gpus", "2", "--device", "cpu")
     assert result.returncode == 2 and "--gpus trains on GPUs; drop --device cpu" in result.stderr
+
+
+def test_the_collectives_average_broadcast_agree_and_pool_across_ranks():
+    with socket.socket() as free:  # a port for rank 0 to listen on
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    torch.multiprocessing.spawn(collective_checks, args=(port,), nprocs=2)  # fails if a rank does
+
+
+def test_one_process_is_its_own_world(monkeypatch):
+    for name in ("WORLD_SIZE", "RANK", "LOCAL_RANK"):
+        monkeypatch.delenv(name, raising=False)
+    assert distributed.ranks() == distributed.Ranks(1, 0, 0) and distributed.ranks().is_main
+    assert distributed.rank_device("cuda") == "cuda"  # one process: the device as given
+    assert not distributed.active()
+    layer = torch.nn.Linear(2, 1)
+    layer.weight.grad = torch.ones(1, 2)
+    distributed.average_gradients(layer.parameters())
+    assert torch.equal(layer.weight.grad, torch.ones(1, 2))
+    assert distributed.any_rank(True, "cpu") is True and distributed.any_rank(False, "cpu") is False
+    count, mean, var = distributed.global_moments(torch.tensor([[1.0], [2.0], [3.0]]))
+    assert (count.item(), mean.item(), var.item()) == (3, 2.0, pytest.approx(2 / 3))
