@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from locomotion.config import load_task, read_config
+from locomotion.env.env import LocomotionEnv
 from locomotion.train import runner
 from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
@@ -27,8 +28,18 @@ def test_a_new_run_holds_its_task_its_run_info_and_a_checkpoint_per_iteration(
     fast_task, tmp_path, monkeypatch, capsys
 ):
     monkeypatch.setattr(sys.stdout, "isatty", lambda: True)  # the progress line is redrawn in place
+    envs = []
+
+    class RecordedEnv(LocomotionEnv):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            envs.append(self)
+
+    monkeypatch.setattr(runner, "LocomotionEnv", RecordedEnv)
     run_dir = tmp_path / "run"
     assert train(train_request(fast_task, run_dir, seed=3)) == run_dir / "model_1.pt"
+    (env,) = envs
+    assert env.generator.initial_seed() == 3  # the run's seed draws its envs' commands and randomization
     assert json.loads((run_dir / "run.json").read_text()) == {
         "algo": "ppo",
         "task": "go1-flat",
