@@ -77,17 +77,21 @@ def run_cli(
 
 # Training that takes a fraction of a second per iteration on the CPU: small networks, short rollouts,
 # one update per iteration. For tests of what happens around iterations, not of learning.
-FAST_PPO = tuple(
-    arg
-    for setting in (
-        "algo.ppo.num_steps_per_env=4",
-        "algo.ppo.actor_hidden_dims=[32, 32]",
-        "algo.ppo.critic_hidden_dims=[32, 32]",
-        "algo.ppo.num_learning_epochs=1",
-        "algo.ppo.num_mini_batches=1",
-    )
-    for arg in ("--set", setting)
+FAST_PPO_SETTINGS = (
+    "algo.ppo.num_steps_per_env=4",
+    "algo.ppo.actor_hidden_dims=[32, 32]",
+    "algo.ppo.critic_hidden_dims=[32, 32]",
+    "algo.ppo.num_learning_epochs=1",
+    "algo.ppo.num_mini_batches=1",
 )
+
+
+def as_cli_settings(settings: tuple[str, ...]) -> tuple[str, ...]:
+    """`--set KEY=VALUE` for each of `settings`, as the CLI takes them."""
+    return tuple(arg for setting in settings for arg in ("--set", setting))
+
+
+FAST_PPO = as_cli_settings(FAST_PPO_SETTINGS)
 
 
 def start_cli(*args: str, logs: Path) -> subprocess.Popen:

@@ -1,5 +1,5 @@
-"""The collectives of locomotion.distributed, checked on values worked by hand in one of two gloo
-ranks that test_distributed.py spawns. A module of its own, light to import in a spawned process."""
+"""One of the two ranks that test_distributed.py starts with torchrun: each collective of
+locomotion.distributed, checked on values worked by hand; an assertion that fails exits non-zero."""
 
 from __future__ import annotations
 
@@ -12,11 +12,8 @@ import torch.distributed as dist
 from locomotion import distributed
 
 
-def collective_checks(rank: int, port: int) -> None:
-    """One of two gloo ranks: each collective of locomotion.distributed on values worked by hand."""
-    os.environ.update(
-        WORLD_SIZE="2", RANK=str(rank), LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port)
-    )
+def main() -> None:
+    rank = int(os.environ["RANK"])
     assert distributed.ranks() == distributed.Ranks(world_size=2, rank=rank, local_rank=rank)
     assert distributed.rank_device("cuda") == f"cuda:{rank}" and distributed.rank_device("cpu") == "cpu"
     distributed.init_process_group("cpu")
@@ -43,3 +40,7 @@ def collective_checks(rank: int, port: int) -> None:
     assert count.item() == 5 and math.isclose(mean.item(), 7.2, rel_tol=1e-6)
     assert math.isclose(var.item(), 50.96, rel_tol=1e-6)
     dist.destroy_process_group()
+
+
+if __name__ == "__main__":
+    main()

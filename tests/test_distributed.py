@@ -1,10 +1,8 @@
-"""Two CPU processes over gloo, as torchrun starts them: networks stay identical across ranks; and
-the collectives of locomotion.distributed on values worked by hand, in two spawned ranks and in one
-process."""
+"""Two CPU processes over gloo, as torchrun starts them: networks stay identical across ranks, and
+the collectives of locomotion.distributed give values worked by hand (in one process too)."""
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -15,13 +13,21 @@ import torch
 from locomotion import distributed
 from locomotion.train.logger import read_metrics
 from tests.conftest import run_cli
-from tests.distributed_collectives import collective_checks
 
 WORKER = Path(__file__).with_name("distributed_worker.py")
+COLLECTIVES = Path(__file__).with_name("distributed_collectives.py")
 
 
 def torchrun(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    command = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node=2", *map(str, args)]
+    # --standalone: a rendezvous on a free local port, not the fixed 29500 that another job may hold
+    command = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc-per-node=2",
+        *map(str, args),
+    ]
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout)
 
 
@@ -72,10 +78,8 @@ def test_gpus_needs_that_many_cuda_devices():
 
 
 def test_the_collectives_average_broadcast_agree_and_pool_across_ranks():
-    with socket.socket() as free:  # a port for rank 0 to listen on
-        free.bind(("127.0.0.1", 0))
-        port = free.getsockname()[1]
-    torch.multiprocessing.spawn(collective_checks, args=(port,), nprocs=2)  # fails if a rank does
+    result = torchrun(COLLECTIVES, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
 
 
 def test_one_process_is_its_own_world(monkeypatch):

@@ -14,20 +14,28 @@ from locomotion.terrain.grid import Terrain
 
 
 @pytest.fixture
-def drawn(tmp_path, monkeypatch):
+def kept_figures(monkeypatch):
+    """The figures that `save_preview` closes, left open to be read, and closed when the test ends."""
+    plt = pyplot()
+    close = plt.close
+    figures: list = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    yield figures
+    for figure in figures:
+        close(figure)
+
+
+@pytest.fixture
+def drawn(tmp_path, kept_figures):
     """The figure `save_preview` drew for 2 columns × 3 levels of 2 m tiles (kept open), and its PNG.
     The height map, 9 × 11 samples of 0.5 m from (-0.25, -0.25), reaches past the tiles in x and
     falls short of them in y."""
-    plt = pyplot()
-    figures = []
-    monkeypatch.setattr(plt, "close", figures.append)
     heights = np.arange(11 * 9, dtype=float).reshape(11, 9) / 100
     terrain = Terrain(heights, 0.5, (-0.25, -0.25), 2.0, 3, ("flat", "stairs_up"))
     path = tmp_path / "preview" / "terrain.png"  # a folder made for it
     preview.save_preview(terrain, path, "go1-rough: 3 levels x 2 columns")
-    (figure,) = figures
-    yield figure, path, terrain
-    plt.close(figure)
+    (figure,) = kept_figures
+    return figure, path, terrain
 
 
 def test_the_height_map_lies_where_the_terrain_is_with_its_colour_scale(drawn):
@@ -71,12 +79,8 @@ def test_the_png_is_the_figure_s_size_at_90_dpi(drawn):
     assert struct.unpack(">II", png[16:24]) == (round(90 * width_in), round(90 * height_in))  # IHDR's size
 
 
-def test_a_large_grid_s_figure_stops_growing_at_16_by_12_inches(tmp_path, monkeypatch):
-    plt = pyplot()
-    figures = []
-    monkeypatch.setattr(plt, "close", figures.append)
+def test_a_large_grid_s_figure_stops_growing_at_16_by_12_inches(tmp_path, kept_figures):
     terrain = Terrain(np.zeros((20, 20)), 1.0, (0.0, 0.0), 1.0, 30, tuple(f"type_{c}" for c in range(30)))
     preview.save_preview(terrain, tmp_path / "large.png", "large")
-    (figure,) = figures
+    (figure,) = kept_figures
     assert tuple(figure.get_size_inches()) == pytest.approx((16, 12))
-    plt.close(figure)

@@ -12,19 +12,36 @@ import pytest
 from locomotion.config import TaskConfig, load_task
 from locomotion.train.logger import RunWriter
 from locomotion.train.runner import TrainRequest
-from tests.conftest import FAST_PPO
+from tests.conftest import FAST_PPO_SETTINGS
+
+# Small networks and batches of SAC, TD3 or DDPG for the CPU; 4 env steps and 4 updates an iteration.
+SMALL_OFF_POLICY = (
+    "batch_size=64",
+    "learning_starts=3",
+    "updates_per_step=1",
+    "n_step=2",
+    "buffer_steps=64",
+    "actor_hidden_dims=[32, 32]",
+    "critic_hidden_dims=[32, 32]",
+)
+
+
+def small(algo: str) -> tuple[str, ...]:
+    """SMALL_OFF_POLICY's settings of `algo`."""
+    return tuple(f"algo.{algo}.{item}" for item in SMALL_OFF_POLICY)
 
 
 @pytest.fixture(scope="session")
 def fast_task() -> TaskConfig:
     """go1-flat with FAST_PPO's small networks and rollouts."""
-    return load_task("go1-flat", tuple(word for word in FAST_PPO if word != "--set"))
+    return load_task("go1-flat", FAST_PPO_SETTINGS)
 
 
 def train_request(task: TaskConfig, run_dir: Path, **changes) -> TrainRequest:
-    """What `locomotion train` asks for: 8 worlds on the CPU, seed 0, 2 iterations, unless `changes`
-    say otherwise."""
-    return dataclasses.replace(TrainRequest(task, run_dir, 8, "cpu", 0, 2, None), **changes)
+    """A request as `locomotion train` makes one, for the tests: 8 worlds on the CPU, seed 0 and 2
+    iterations, unless `changes` say otherwise."""
+    request = TrainRequest(task, run_dir, num_envs=8, device="cpu", seed=0, iterations=2, minutes=None)
+    return dataclasses.replace(request, **changes)
 
 
 @pytest.fixture

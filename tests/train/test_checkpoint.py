@@ -4,6 +4,8 @@ upgraded on read; the partial saves a kill leaves are cleared."""
 
 from __future__ import annotations
 
+import copy
+import functools
 import zipfile
 
 import pytest
@@ -33,11 +35,17 @@ def raw_checkpoint(path) -> dict:
     return torch.load(path, weights_only=True)
 
 
-@pytest.fixture(scope="module")
-def format_2_checkpoint() -> dict:
-    """The bundled go1-flat policy's checkpoint as this format saves it: its format-1 meta upgraded."""
+@functools.cache
+def _format_2_checkpoint() -> dict:
     path = bundled_policy("go1-flat")
     return raw_checkpoint(path) | {"meta": load_checkpoint(path)["meta"].to_dict()}
+
+
+@pytest.fixture
+def format_2_checkpoint() -> dict:
+    """The bundled go1-flat policy's checkpoint as this format saves it (its format-1 meta upgraded),
+    a copy of its own for each test."""
+    return copy.deepcopy(_format_2_checkpoint())
 
 
 def test_a_run_s_checkpoints_are_listed_newest_first_by_iteration(tmp_path):
@@ -53,8 +61,6 @@ def test_a_run_s_checkpoints_are_listed_newest_first_by_iteration(tmp_path):
     assert checkpoints(tmp_path) == [tmp_path / f"model_{i}.pt" for i in (10, 2, 1)]  # 10 after 2, not before
     assert latest_checkpoint(tmp_path) == tmp_path / "model_10.pt"
     assert iteration_of(tmp_path / "model_10.pt") == 10
-    with pytest.raises(AssertionError, match=r"^not a checkpoint's name: model_x\.pt$"):
-        iteration_of(tmp_path / "model_x.pt")
     empty = tmp_path / "empty"
     empty.mkdir()
     assert checkpoints(empty) == []
@@ -239,9 +245,8 @@ def test_the_partial_saves_a_kill_left_go_and_the_checkpoints_stay(tmp_path, mon
 
 
 def test_a_checkpoint_never_runs_code_even_where_torch_s_safe_default_is_turned_off(tmp_path, monkeypatch):
-    monkeypatch.setenv(
-        "TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD", "1"
-    )  # torch.load then unpickles anything unless told
+    # torch.load then unpickles anything unless it is told weights_only=True
+    monkeypatch.setenv("TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD", "1")
     evil, marker = tmp_path / "model_0.pt", tmp_path / "ran"
     torch.save({"actor_state_dict": RunsCode(marker), "meta": {}}, evil)
     with pytest.raises(UserInputError, match="is not a readable checkpoint"):

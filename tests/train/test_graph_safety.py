@@ -16,7 +16,7 @@ from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
 from tests.env.test_graph_safety import busy
 from tests.graph_replay import EmulatedStep
-from tests.train.test_off_policy import small
+from tests.train.conftest import small
 
 NUM_ENVS = 6
 ROLLOUTS = 3

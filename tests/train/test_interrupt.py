@@ -10,21 +10,10 @@ import pytest
 
 from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
-from tests.conftest import FAST_PPO, logged_iterations, start_cli, wait_until
+from tests.conftest import FAST_PPO, as_cli_settings, logged_iterations, start_cli, wait_until
+from tests.train.conftest import small
 
-FAST_TD3 = tuple(
-    arg
-    for setting in (
-        "batch_size=64",
-        "learning_starts=3",
-        "updates_per_step=1",
-        "n_step=2",
-        "buffer_steps=64",
-        "actor_hidden_dims=[32, 32]",
-        "critic_hidden_dims=[32, 32]",
-    )
-    for arg in ("--set", f"algo.td3.{setting}")
-)
+FAST_TD3 = as_cli_settings(small("td3"))
 TRAIN = ("train", "go1-flat", "--device", "cpu", "--num-envs", "4", "--iterations", "100000")
 
 

@@ -282,8 +282,8 @@ def test_the_progress_line_shows_the_iteration_rate_reward_and_eta(monkeypatch, 
 
 
 @pytest.mark.parametrize("interactive", [False, True])
-def test_the_progress_line_reaches_a_pipe_at_once(monkeypatch, interactive):
-    """Written through to a buffered stdout (a log file, `| tee`), not left in its buffer."""
+def test_the_progress_line_reaches_a_buffered_stdout_at_once(monkeypatch, interactive):
+    """Flushed, not left in the buffer of a stdout that is a file or a pipe (`| tee`)."""
     written = io.BytesIO()
     monkeypatch.setattr(sys, "stdout", io.TextIOWrapper(written, encoding="utf-8"))
     logger = progress_logger(monkeypatch, [100.0], interactive=interactive)

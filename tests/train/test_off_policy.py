@@ -28,32 +28,18 @@ from locomotion.train.checkpoint import checkpoint_meta, load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import read_metrics
 from locomotion.train.off_policy import Means, OffPolicyRunner
-from locomotion.train.runner import TrainRequest, train
-from tests.conftest import actions_from_weights, assert_runner_matches_env, run_cli
-from tests.train.conftest import record_inputs
+from locomotion.train.runner import train
+from tests.conftest import actions_from_weights, as_cli_settings, assert_runner_matches_env, run_cli
+from tests.train.conftest import record_inputs, small, train_request
 
-# Small networks and batches for the CPU; 4 env steps and 4 updates per iteration.
-SMALL = (
-    "batch_size=64",
-    "learning_starts=3",
-    "updates_per_step=1",
-    "n_step=2",
-    "buffer_steps=64",
-    "actor_hidden_dims=[32, 32]",
-    "critic_hidden_dims=[32, 32]",
-)
-UPDATES_PER_ITERATION = 4
-
-
-def small(algo: str) -> tuple[str, ...]:
-    return tuple(f"algo.{algo}.{item}" for item in SMALL)
+UPDATES_PER_ITERATION = 4  # small(): 4 env steps, one update each
 
 
 @pytest.fixture(scope="module", params=["sac", "td3"])
 def offpolicy_run(request, tmp_path_factory):
     """A 2-iteration go1-flat run of each algorithm on the CPU, as a user starts one."""
     run_dir = tmp_path_factory.mktemp("runs") / request.param
-    sets = [arg for item in small(request.param) for arg in ("--set", item)]
+    sets = as_cli_settings(small(request.param))
     result = run_cli(
         "train",
         "go1-flat",
@@ -172,7 +158,7 @@ def _adam_steps(state: dict) -> float:
 
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_resume_goes_on_from_the_checkpoint(algo, tmp_path):
-    request = TrainRequest(load_task("go1-flat", small(algo)), tmp_path, 8, "cpu", 0, 2, None, algo=algo)
+    request = train_request(load_task("go1-flat", small(algo)), tmp_path, algo=algo)
     train(request)
     before = load_checkpoint(tmp_path / "model_1.pt")
     train(dataclasses.replace(request, iterations=1, resume=True))
@@ -192,7 +178,9 @@ def test_resume_goes_on_from_the_checkpoint(algo, tmp_path):
 
 
 def test_a_minutes_budget_saves_the_iteration_it_stops_after(tmp_path):
-    request = TrainRequest(load_task("go1-flat", small("td3")), tmp_path, 8, "cpu", 0, None, 1e-4, algo="td3")
+    request = train_request(
+        load_task("go1-flat", small("td3")), tmp_path, iterations=None, minutes=1e-4, algo="td3"
+    )
     assert train(request).name == "model_0.pt"
     assert [p.name for p in tmp_path.glob("model_*.pt")] == ["model_0.pt"]
 
@@ -213,7 +201,7 @@ def test_a_non_finite_loss_stops_the_run_before_it_saves(td3_env, tmp_path):
 
 
 def test_ddpg_trains_one_critic_and_its_checkpoint_plays(tmp_path):
-    request = TrainRequest(load_task("go1-flat", small("ddpg")), tmp_path, 8, "cpu", 0, 1, None, algo="ddpg")
+    request = train_request(load_task("go1-flat", small("ddpg")), tmp_path, iterations=1, algo="ddpg")
     checkpoint = load_checkpoint(train(request))
     assert checkpoint["meta"].algo == "ddpg" and checkpoint["updates"] == UPDATES_PER_ITERATION
     assert not any(key.startswith("q.1.") for key in checkpoint["critic_state_dict"])  # one critic

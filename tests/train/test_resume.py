@@ -131,7 +131,9 @@ def test_a_resume_goes_on_with_the_checkpoint_s_curricula_and_clears_the_killed_
     run_dir = tmp_path / "run"
     shutil.copytree(short_run, run_dir)
     checkpoint = load_checkpoint(run_dir / "model_1.pt")
-    halved = checkpoint["curricula"]["command_ranges"] / 2  # as if the command curriculum had moved
+    # as if a command curriculum had moved them; go1-flat's is off, so they stay where the resume put them
+    assert not read_config(run_dir / "config.json").commands.curriculum.enabled
+    halved = checkpoint["curricula"]["command_ranges"] / 2
     save_atomic(checkpoint | {"curricula": {"command_ranges": halved}}, run_dir / "model_1.pt")
     (run_dir / ".model_2.pt.x1.tmp").write_bytes(b"half a checkpoint")
     resume = train_request(read_config(run_dir / "config.json"), run_dir, iterations=1, resume=True)

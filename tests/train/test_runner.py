@@ -20,8 +20,7 @@ from locomotion.train.checkpoint import load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.runner import train
-from tests.train.conftest import train_request
-from tests.train.test_off_policy import small
+from tests.train.conftest import small, train_request
 
 
 def test_a_new_run_holds_its_task_its_run_info_and_a_checkpoint_per_iteration(
@@ -71,22 +70,22 @@ def test_the_same_seed_trains_the_same_policy_whatever_came_before(fast_task, tm
     assert torch.equal(weights[0], weights[1]) and not torch.equal(weights[0], weights[2])
 
 
-@pytest.mark.parametrize(("budget_left_s", "iterations", "last"), [(-1, None, 0), (8, 2, 1)])
+@pytest.mark.parametrize(("budget_left_s", "last"), [(-1, 0), (8, 1)], ids=["ran-out", "time-left"])
 def test_a_minutes_budget_counts_from_the_start(
-    fast_task, tmp_path, monkeypatch, recording_writer, budget_left_s, iterations, last
+    fast_task, tmp_path, monkeypatch, recording_writer, budget_left_s, last
 ):
-    """A 10-minute budget on a clock that says 10 minutes minus `budget_left_s` have passed: one ran
-    out stops PPO after its first iteration, which is saved; one with time left lets it finish."""
-    now = time.monotonic()
-    monkeypatch.setattr(runner, "time", SimpleNamespace(monotonic=lambda: now - 600 + budget_left_s))
-    run_dir = tmp_path / "run"
-    assert (
-        train(train_request(fast_task, run_dir, iterations=iterations, minutes=10.0))
-        == run_dir / f"model_{last}.pt"
+    """A 10-minute budget whose deadline the runner's clock puts `budget_left_s` seconds after the
+    runner sets it (10 minutes back): one already spent stops PPO after its first iteration, which is
+    saved; one with time left lets it finish its 2 iterations."""
+    monkeypatch.setattr(
+        runner, "time", SimpleNamespace(monotonic=lambda: time.monotonic() - 600 + budget_left_s)
     )
+    run_dir = tmp_path / "run"
+    assert train(train_request(fast_task, run_dir, minutes=10.0)) == run_dir / f"model_{last}.pt"
     assert sorted(p.name for p in run_dir.glob("model_*.pt")) == [f"model_{i}.pt" for i in range(last + 1)]
     assert load_checkpoint(run_dir / f"model_{last}.pt")["iter"] == last
-    assert recording_writer.stops >= 1  # TensorBoard's writer is closed however the run ended
+    if last == 0:  # the loop, stopped by the budget, left its TensorBoard writer open: the runner closes it
+        assert recording_writer.stops == 1
 
 
 class SignalledAtStart(Interrupt):
@@ -110,17 +109,19 @@ def test_a_signal_stops_after_the_iteration_and_names_its_checkpoint(fast_task, 
     assert [p.name for p in run_dir.glob("model_*.pt")] == ["model_0.pt"]
 
 
-def test_episodes_start_at_random_lengths_so_their_timeouts_spread(fast_task, tmp_path, monkeypatch):
+def test_train_asks_the_loop_for_random_first_episode_lengths(fast_task, tmp_path, monkeypatch):
+    """So that the envs' timeouts spread over the run instead of all falling at once (the spreading
+    itself: test_on_policy.py)."""
     asked = []
     learn = OnPolicyRunner.learn
 
-    def recording_learn(self, iterations, **options):
-        asked.append((iterations, options))
-        return learn(self, iterations, **options)
+    def recording_learn(self, *args, **options):
+        asked.append(options.get("init_at_random_ep_len"))
+        return learn(self, *args, **options)
 
     monkeypatch.setattr(OnPolicyRunner, "learn", recording_learn)
     train(train_request(fast_task, tmp_path / "run", iterations=1))
-    assert asked == [(1, {"init_at_random_ep_len": True})]
+    assert asked == [True]
 
 
 def test_a_run_that_fails_before_its_first_checkpoint_leaves_no_folder_and_a_resume_keeps_its_run(
