@@ -46,6 +46,7 @@ def test_the_height_map_lies_where_the_terrain_is_with_its_colour_scale(drawn):
     assert image.origin == "lower" and image.get_cmap().name == "terrain"
     assert np.array_equal(image.get_array(), terrain.heights)  # row 0 at the bottom (origin="lower")
     assert colorbar.get_ylabel() == "height (m)"
+    assert colorbar.get_ylim() == pytest.approx((0.0, 0.98))  # the scale spans the map's heights
     assert ax.get_xlim() == pytest.approx((-0.25, 4.25))  # the map is wider than the 2 columns of tiles
     assert ax.get_ylim() == pytest.approx((-0.25, 6.0))  # but lower than their 3 levels
     assert ax.get_title() == "go1-rough: 3 levels x 2 columns"
