@@ -157,10 +157,6 @@ def test_the_meta_reads_back_as_written_and_holds_the_exported_spec(trained_run,
             "holds no readable locomotion meta: 'spec'",
         ),
         (lambda meta: meta | {"obs_sizes": {"policy": "48"}}, "holds no readable locomotion meta: obs_sizes"),
-        (
-            lambda meta: meta | {"spec": meta["spec"] | {"algo": 7}},
-            "holds no readable locomotion meta: .*algo: expected a string, got 7",
-        ),
     ],
 )
 def test_a_meta_of_another_format_or_broken_is_one_clear_error(
@@ -203,15 +199,30 @@ def test_a_format_1_checkpoint_whose_robot_changed_is_refused(tmp_path):
 
 
 def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(format_2_checkpoint, tmp_path):
-    checkpoint = format_2_checkpoint
-    meta = checkpoint["meta"] | {"spec": checkpoint["meta"]["spec"] | {"algo": "dqn"}}
-    path = tmp_path / "model_1.pt"
-    save_atomic(checkpoint | {"meta": meta}, path)
-    with pytest.raises(
-        UserInputError,
-        match=r"Unknown policy type 'dqn' in checkpoint .*model_1.pt. Valid types are: \['ppo'",
+    format_1 = raw_checkpoint(bundled_policy("go1-flat"))
+    for name, checkpoint, meta in (
+        ("model_1.pt", format_2_checkpoint, {"spec": format_2_checkpoint["meta"]["spec"] | {"algo": "dqn"}}),
+        ("model_0.pt", format_1, {"algo": "dqn"}),  # named before its spec is made from the robot
     ):
+        path = tmp_path / name
+        save_atomic(checkpoint | {"meta": checkpoint["meta"] | meta}, path)
+        with pytest.raises(UserInputError) as error:
+            load_checkpoint(path)
+        assert str(error.value) == (
+            f"Unknown policy type 'dqn' in checkpoint {path}. Valid types are: ['ppo', 'sac', 'td3', 'ddpg']"
+        )
+
+
+def test_a_spec_that_does_not_read_names_the_checkpoint_and_the_field(format_2_checkpoint, tmp_path):
+    path = tmp_path / "model_1.pt"
+    meta = format_2_checkpoint["meta"]
+    save_atomic(format_2_checkpoint | {"meta": meta | {"spec": meta["spec"] | {"algo": 7}}}, path)
+    with pytest.raises(UserInputError) as error:
         load_checkpoint(path)
+    assert (
+        str(error.value)
+        == f"{path} holds no readable locomotion meta: {path}: algo: expected a string, got 7"
+    )
 
 
 def test_restoring_goes_on_at_the_next_iteration_or_names_why_the_state_does_not_fit(
