@@ -10,12 +10,15 @@ import signal
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 import pytest
 import torch
 
 from locomotion.cli import main
 from locomotion.config import read_config
+from locomotion.distributed import Ranks
+from locomotion.train import runner
 from locomotion.train.checkpoint import latest_checkpoint, load_checkpoint, save_atomic
 from locomotion.train.runner import train
 from tests.conftest import logged_iterations, run_cli
@@ -149,3 +152,38 @@ def test_a_resume_goes_on_with_the_checkpoint_s_curricula_and_clears_the_killed_
     train(resume)
     assert "model_2.pt holds no curriculum state: the curricula start over" in capsys.readouterr().out
     assert logged_iterations(run_dir) == [0, 1, 2, 3]
+
+
+def test_a_resume_on_a_rank_other_than_0_restores_quietly_and_leaves_the_run_directory_alone(
+    short_run, tmp_path, capsys
+):
+    run_dir = tmp_path / "run"
+    shutil.copytree(short_run, run_dir)
+    (run_dir / "model_1.pt").write_bytes(b"cut short")
+    (run_dir / ".model_2.pt.x1.tmp").write_bytes(b"half a checkpoint")
+    before = {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()}
+    calls = []
+
+    class StandInRunner:
+        current_learning_iteration = 0
+
+        def restore(self, checkpoint, path):
+            device = next(iter(checkpoint["actor_state_dict"].values())).device.type
+            calls.append(("restore", checkpoint["iter"], path, device))
+            self.current_learning_iteration = checkpoint["iter"] + 1
+
+        def purge_logs_from(self, iteration):
+            calls.append(("purge", iteration))
+
+    env = SimpleNamespace(
+        device="meta", load_curriculum_state=lambda state: calls.append(("curricula", *state))
+    )
+    runner._resume(StandInRunner(), env, run_dir, Ranks(world_size=2, rank=1, local_rank=1))
+    assert calls == [
+        ("restore", 0, run_dir / "model_0.pt", "meta"),  # loaded onto the env's device
+        ("curricula", "command_ranges"),
+        ("purge", 1),
+    ]
+    assert capsys.readouterr().out == ""  # rank 0 alone says what it skipped and where it goes on
+    # and rank 0 alone truncates metrics.csv and clears the partial saves
+    assert {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()} == before

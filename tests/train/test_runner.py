@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from locomotion.config import load_task, read_config
+from locomotion.distributed import Ranks
 from locomotion.env.env import LocomotionEnv
 from locomotion.train import runner
 from locomotion.train.checkpoint import load_checkpoint
@@ -142,3 +143,31 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_no_folder_and_a_res
     with pytest.raises(RuntimeError, match="diverged"):
         train(train_request(fast_task, run_dir, resume=True))
     assert sorted(p.name for p in run_dir.iterdir()) == kept  # a resumed run's folder is never removed
+
+
+def test_a_rank_other_than_0_trains_but_leaves_the_run_directory_to_rank_0(fast_task, tmp_path, monkeypatch):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "run.json").write_text("rank 0's")
+    monkeypatch.setattr(runner, "ranks", lambda: Ranks(world_size=2, rank=1, local_rank=1))
+    learned = []
+    monkeypatch.setattr(
+        OnPolicyRunner, "learn", lambda self, iterations, **options: learned.append(iterations)
+    )
+    assert train(train_request(fast_task, run_dir)) is None  # only rank 0 reports a checkpoint
+    assert learned == [2]
+    assert [p.name for p in run_dir.iterdir()] == ["run.json"] and (
+        run_dir / "run.json"
+    ).read_text() == "rank 0's"
+
+    def failing(self, iterations, **options):  # rank 0 writes on while this rank fails
+        (run_dir / "config.json").write_text("rank 0's")
+        raise RuntimeError("diverged")
+
+    monkeypatch.setattr(OnPolicyRunner, "learn", failing)
+    with pytest.raises(RuntimeError, match="diverged"):
+        train(train_request(fast_task, run_dir))
+    assert sorted(p.name for p in run_dir.iterdir()) == [
+        "config.json",
+        "run.json",
+    ]  # rank 0's clean-up, not this one's
