@@ -18,6 +18,7 @@ def main() -> None:
     assert distributed.rank_device("cuda") == f"cuda:{rank}" and distributed.rank_device("cpu") == "cpu"
     distributed.init_process_group("cpu")
     assert distributed.active() and dist.get_backend() == "gloo"
+    distributed.init_process_group("cpu")  # a second runner in the process joins no second group
 
     layer = torch.nn.Linear(2, 1)
     layer.weight.grad = torch.full((1, 2), rank + 1.0)  # 1 and 2: the mean is 1.5

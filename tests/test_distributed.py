@@ -87,7 +87,8 @@ def test_one_process_is_its_own_world(monkeypatch):
         monkeypatch.delenv(name, raising=False)
     assert distributed.ranks() == distributed.Ranks(1, 0, 0) and distributed.ranks().is_main
     assert distributed.rank_device("cuda") == "cuda"  # one process: the device as given
-    assert not distributed.active()
+    distributed.init_process_group("cpu")  # no group to join
+    assert not distributed.active() and not torch.distributed.is_initialized()
     layer = torch.nn.Linear(2, 1)
     layer.weight.grad = torch.ones(1, 2)
     distributed.average_gradients(layer.parameters())
