@@ -81,12 +81,13 @@ def test_the_png_is_the_figure_s_size_at_90_dpi(drawn):
 
 
 def test_a_large_grid_s_figure_stops_growing_at_16_by_12_inches(tmp_path, kept_figures):
-    """30 × 30 tiles of 2 m over a height map of only 20 × 20 m: the axes span the tiles."""
-    terrain = Terrain(np.zeros((20, 20)), 1.0, (0.0, 0.0), 2.0, 30, tuple(f"type_{c}" for c in range(30)))
+    """30 × 30 tiles of 2 m over a height map of only 20 × 20 m from (0.5, 0.5), as a terrain without a
+    border starts half a sample in: the axes start where the map does and span the tiles."""
+    terrain = Terrain(np.zeros((20, 20)), 1.0, (0.5, 0.5), 2.0, 30, tuple(f"type_{c}" for c in range(30)))
     preview.save_preview(terrain, tmp_path / "large.png", "large")
     (figure,) = kept_figures
     assert tuple(figure.get_size_inches()) == pytest.approx((16, 12))
     ax, colorbar = figure.axes
-    assert ax.get_xlim() == (0.0, 60.0) and ax.get_ylim() == (0.0, 60.0)
+    assert ax.get_xlim() == (0.5, 60.0) and ax.get_ylim() == (0.5, 60.0)
     # a square map: the colour scale is 0.8 of its height
     assert colorbar.get_position().height == pytest.approx(0.8 * ax.get_position().height)

@@ -40,7 +40,9 @@ def test_a_new_run_holds_its_task_its_run_info_and_a_checkpoint_per_iteration(
     assert train(train_request(fast_task, run_dir, seed=3)) == run_dir / "model_1.pt"
     (env,) = envs
     assert env.generator.initial_seed() == 3  # the run's seed draws its envs' commands and randomization
-    assert json.loads((run_dir / "run.json").read_text()) == {
+    run_info = (run_dir / "run.json").read_text()
+    assert run_info == json.dumps(json.loads(run_info), indent=2) + "\n"  # indented, for a person to read
+    assert json.loads(run_info) == {
         "algo": "ppo",
         "task": "go1-flat",
         "seed": 3,
