@@ -32,7 +32,7 @@ def drawn(tmp_path, kept_figures):
     falls short of them in y."""
     heights = np.arange(11 * 9, dtype=float).reshape(11, 9) / 100
     terrain = Terrain(heights, 0.5, (-0.25, -0.25), 2.0, 3, ("flat", "stairs_up"))
-    path = tmp_path / "preview" / "terrain.png"  # a folder made for it
+    path = tmp_path / "out" / "preview" / "terrain.png"  # folders made for it
     preview.save_preview(terrain, path, "go1-rough: 3 levels x 2 columns")
     (figure,) = kept_figures
     return figure, path, terrain

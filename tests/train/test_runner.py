@@ -173,3 +173,15 @@ def test_a_rank_other_than_0_trains_but_leaves_the_run_directory_to_rank_0(fast_
         "config.json",
         "run.json",
     ]  # rank 0's clean-up, not this one's
+
+
+@pytest.mark.parametrize("log_git_diff", [True, False])
+def test_the_code_s_git_state_is_logged_only_when_asked(fast_task, tmp_path, capsys, log_git_diff):
+    run_dir = tmp_path / "run"
+    train(train_request(fast_task, run_dir, iterations=1, log_git_diff=log_git_diff))
+    # rsl_rl writes git/<repo>.diff, or says why not where the code is not in a git checkout
+    logged = (
+        bool(list((run_dir / "git").glob("*.diff")))
+        or "Could not find git repository" in capsys.readouterr().out
+    )
+    assert logged == log_git_diff
