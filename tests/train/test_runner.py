@@ -109,7 +109,7 @@ def test_a_signal_stops_after_the_iteration_and_names_its_checkpoint(fast_task, 
     assert (stop.value.iteration, stop.value.signum) == (0, signal.SIGTERM)
     assert stop.value.checkpoint == run_dir / "model_0.pt"
     assert load_checkpoint(run_dir / "model_0.pt")["iter"] == 0
-    assert [p.name for p in run_dir.glob("model_*.pt")] == ["model_0.pt"]
+    assert [p.name for p in run_dir.iterdir() if p.name.startswith("model_")] == ["model_0.pt"]  # saved once
 
 
 def test_train_asks_the_loop_for_random_first_episode_lengths(fast_task, tmp_path, monkeypatch):
