@@ -189,6 +189,15 @@ def test_a_format_1_checkpoint_with_broken_json_is_one_clear_error(tmp_path):
         load_checkpoint(path)
 
 
+def test_a_format_1_checkpoint_without_its_algorithm_is_one_clear_error(tmp_path):
+    checkpoint = raw_checkpoint(bundled_policy("go1-flat"))
+    path = tmp_path / "model_0.pt"
+    save_atomic(checkpoint | {"meta": {k: v for k, v in checkpoint["meta"].items() if k != "algo"}}, path)
+    with pytest.raises(UserInputError) as error:
+        load_checkpoint(path)
+    assert str(error.value) == f"{path} holds no readable locomotion meta: 'algo'"
+
+
 def test_a_format_1_checkpoint_whose_robot_changed_is_refused(tmp_path):
     checkpoint = raw_checkpoint(bundled_policy("go1-flat"))
     meta = checkpoint["meta"] | {"default_joint_pos": [0.5, *checkpoint["meta"]["default_joint_pos"][1:]]}
