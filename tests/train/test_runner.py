@@ -158,9 +158,8 @@ def test_a_rank_other_than_0_trains_but_leaves_the_run_directory_to_rank_0(fast_
     )
     assert train(train_request(fast_task, run_dir)) is None  # only rank 0 reports a checkpoint
     assert learned == [2]
-    assert [p.name for p in run_dir.iterdir()] == ["run.json"] and (
-        run_dir / "run.json"
-    ).read_text() == "rank 0's"
+    assert [p.name for p in run_dir.iterdir()] == ["run.json"]
+    assert (run_dir / "run.json").read_text() == "rank 0's"
 
     def failing(self, iterations, **options):  # rank 0 writes on while this rank fails
         (run_dir / "config.json").write_text("rank 0's")
@@ -169,10 +168,8 @@ def test_a_rank_other_than_0_trains_but_leaves_the_run_directory_to_rank_0(fast_
     monkeypatch.setattr(OnPolicyRunner, "learn", failing)
     with pytest.raises(RuntimeError, match="diverged"):
         train(train_request(fast_task, run_dir))
-    assert sorted(p.name for p in run_dir.iterdir()) == [
-        "config.json",
-        "run.json",
-    ]  # rank 0's clean-up, not this one's
+    # what rank 0 wrote stays: cleaning up is rank 0's, not this rank's
+    assert sorted(p.name for p in run_dir.iterdir()) == ["config.json", "run.json"]
 
 
 @pytest.mark.parametrize("log_git_diff", [True, False])
