@@ -146,9 +146,11 @@ def _learn(runner: Runner, request: TrainRequest, interrupt: Interrupt, where: R
     """`runner.learn`, with signals caught between iterations; the iteration that a budget or a
     signal ended is checkpointed (SAC and TD3 save it themselves)."""
     iterations = request.iterations if request.iterations is not None else 1_000_000_000
+    loop_ended = False
     try:
         with interrupt:
             runner.learn(iterations, init_at_random_ep_len=True)
+        loop_ended = True  # rsl_rl then saved the last iteration and stopped the writer itself
     except (BudgetReached, Interrupted) as stop:  # raised on every rank at the same iteration
         checkpoint = request.run_dir / f"model_{stop.iteration}.pt"
         if isinstance(runner, OnPolicyRunner) and where.is_main:
@@ -158,5 +160,5 @@ def _learn(runner: Runner, request: TrainRequest, interrupt: Interrupt, where: R
             stop.checkpoint = checkpoint if where.is_main else None
             raise
     finally:
-        if isinstance(runner, OnPolicyRunner) and runner.logger.writer is not None:
+        if not loop_ended and isinstance(runner, OnPolicyRunner) and runner.logger.writer is not None:
             runner.logger.writer.stop()

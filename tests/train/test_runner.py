@@ -87,8 +87,8 @@ def test_a_minutes_budget_counts_from_the_start(
     assert train(train_request(fast_task, run_dir, minutes=10.0)) == run_dir / f"model_{last}.pt"
     assert sorted(p.name for p in run_dir.glob("model_*.pt")) == [f"model_{i}.pt" for i in range(last + 1)]
     assert load_checkpoint(run_dir / f"model_{last}.pt")["iter"] == last
-    if last == 0:  # the loop, stopped by the budget, left its TensorBoard writer open: the runner closes it
-        assert recording_writer.stops == 1
+    # Stopped once: by the runner when the budget stopped the loop, else by the loop itself.
+    assert recording_writer.stops == 1
 
 
 class SignalledAtStart(Interrupt):
@@ -100,7 +100,9 @@ class SignalledAtStart(Interrupt):
 
 
 @pytest.mark.parametrize("algo", ["ppo", "td3"])
-def test_a_signal_stops_after_the_iteration_and_names_its_checkpoint(fast_task, tmp_path, monkeypatch, algo):
+def test_a_signal_stops_after_the_iteration_and_names_its_checkpoint(
+    fast_task, tmp_path, monkeypatch, recording_writer, algo
+):
     monkeypatch.setattr(runner, "Interrupt", SignalledAtStart)
     run_dir = tmp_path / "run"
     task = fast_task if algo == "ppo" else load_task("go1-flat", small("td3"))
@@ -110,6 +112,7 @@ def test_a_signal_stops_after_the_iteration_and_names_its_checkpoint(fast_task, 
     assert stop.value.checkpoint == run_dir / "model_0.pt"
     assert load_checkpoint(run_dir / "model_0.pt")["iter"] == 0
     assert [p.name for p in run_dir.iterdir() if p.name.startswith("model_")] == ["model_0.pt"]  # saved once
+    assert recording_writer.stops == 1
 
 
 def test_train_asks_the_loop_for_random_first_episode_lengths(fast_task, tmp_path, monkeypatch):
