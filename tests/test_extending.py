@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 import torch
 
-from locomotion.algos import ALGORITHMS, Implementation
+from locomotion.algos import ALGORITHMS, Implementation, algorithm
 from locomotion.config import AlgoConfig, load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.env.rewards import REWARDS
+from locomotion.errors import UserInputError
 from locomotion.ranges import FINITE, NON_NEGATIVE
 from locomotion.terrain.grid import generate
 from locomotion.terrain.tiles import TILE_TYPES, register
@@ -84,3 +85,14 @@ def test_every_algorithm_has_its_settings_table_and_a_class_that_play_and_train_
             asked = inspect.signature(getattr(Implementation, method)).parameters
             given = inspect.signature(getattr(implementation, method)).parameters
             assert list(given) == [p for p in asked if p != "cls"], (name, method)
+
+
+def test_an_algorithm_is_looked_up_by_name_and_an_unknown_name_is_one_line_naming_the_valid_ones():
+    assert algorithm("td3") is ALGORITHMS["td3"]
+    valid = "['ddpg', 'ppo', 'sac', 'td3']"
+    with pytest.raises(UserInputError) as error:
+        algorithm("dqn")
+    assert str(error.value) == f"Unknown algorithm 'dqn'. Valid algorithms are: {valid}"
+    with pytest.raises(UserInputError) as error:
+        algorithm("sca", kind="policy type")  # as a policy file's type is checked
+    assert str(error.value) == f"Unknown policy type 'sca'. Did you mean 'sac'? Valid policy types are: {valid}"

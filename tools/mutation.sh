@@ -9,10 +9,11 @@
 # with the mutants not yet tried. The summary and the surviving mutants' diffs end the output.
 # RERUN=1 tries the mutants that survived an earlier run again, against the checkout's tests now.
 # FRESH=1 runs every mutant in a fresh pytest process instead of mutmut's forked workers, whose
-# verdicts are wrong for the training loops and the signal handler (tools/mutation_fresh.py).
+# verdicts are wrong for the training loops and the signal handler (tools/mutation_fresh.py); with
+# FRESH=1, ONLY=TEXT runs only the mutants whose names hold TEXT (ONLY=_learn: one function's).
 #
 # Environment: MUTMUT (the mutmut executable, e.g. .venv-mut/bin/mutmut), TESTS, MUTATION_DIR,
-# RERUN, FRESH, WARP_CACHE_PATH (reuse the compiled kernels).
+# RERUN, FRESH, ONLY, WARP_CACHE_PATH (reuse the compiled kernels).
 set -euo pipefail
 
 module="${1:?usage: tools/mutation.sh MODULE.py [MINUTES]}"

@@ -8,10 +8,11 @@ may not be the main thread, and torch and Warp are not fork-safe once used. Here
 the mutants, and each gets its own `python -m pytest -x` with `MUTANT_UNDER_TEST` set, which
 mutmut's trampolines read, so the CLI and torchrun subprocesses that a test starts run it too.
 Verdicts go to `mutants/fresh-results.json` by name, with the hash of the function mutated: a run
-stopped by the time bound goes on where it stopped, a function edited since is run again, and
-AGAIN=1 tries the survivors again. pytest's exit 0 is a survivor; a failure (1), an interrupted run
-(2, as from a stray KeyboardInterrupt), a death by signal and a timeout are caught; 3, 4 and 5 say
-the tests could not run at all, which stops the run rather than count as caught.
+stopped by the time bound goes on where it stopped, a function edited since is run again,
+AGAIN=1 tries the survivors again, and ONLY=TEXT runs only the mutants whose names hold TEXT (the
+rest keep their verdicts). pytest's exit 0 is a survivor; a failure (1), an interrupted run (2, as
+from a stray KeyboardInterrupt), a death by signal and a timeout are caught; 3, 4 and 5 say the
+tests could not run at all, which stops the run rather than count as caught.
 """
 
 from __future__ import annotations
@@ -85,6 +86,7 @@ def main(minutes: float, again: bool, tests: list[str]) -> None:
     stored: dict[str, list[str]] = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     results = {name: verdict for name, (verdict, digest) in stored.items() if hashes.get(name) == digest}
     todo = [n for n in hashes if n not in results or (again and results[n] == SURVIVED)]
+    todo = [n for n in todo if os.environ.get("ONLY", "") in n]  # ONLY=_learn: that function's mutants
     print(
         f"mutation_fresh.py: {len(todo)} of {len(hashes)} mutants to run, each in a fresh pytest", flush=True
     )
