@@ -73,18 +73,22 @@ def test_the_same_seed_trains_the_same_policy_whatever_came_before(fast_task, tm
     assert torch.equal(weights[0], weights[1]) and not torch.equal(weights[0], weights[2])
 
 
-@pytest.mark.parametrize(("budget_left_s", "last"), [(-1, 0), (8, 1)], ids=["ran-out", "time-left"])
+@pytest.mark.parametrize(
+    ("budget_left_s", "iterations", "last"), [(-1, None, 0), (8, 2, 1)], ids=["ran-out", "time-left"]
+)
 def test_a_minutes_budget_counts_from_the_start(
-    fast_task, tmp_path, monkeypatch, recording_writer, budget_left_s, last
+    fast_task, tmp_path, monkeypatch, recording_writer, budget_left_s, iterations, last
 ):
     """A 10-minute budget whose deadline the runner's clock puts `budget_left_s` seconds after the
     runner sets it (10 minutes back): one already spent stops PPO after its first iteration, which is
-    saved; one with time left lets it finish its 2 iterations."""
+    saved, also with no iteration count (`train --minutes` alone); one with time left lets it finish
+    its 2 iterations."""
     monkeypatch.setattr(
         runner, "time", SimpleNamespace(monotonic=lambda: time.monotonic() - 600 + budget_left_s)
     )
     run_dir = tmp_path / "run"
-    assert train(train_request(fast_task, run_dir, minutes=10.0)) == run_dir / f"model_{last}.pt"
+    request = train_request(fast_task, run_dir, minutes=10.0, iterations=iterations)
+    assert train(request) == run_dir / f"model_{last}.pt"
     assert sorted(p.name for p in run_dir.glob("model_*.pt")) == [f"model_{i}.pt" for i in range(last + 1)]
     assert load_checkpoint(run_dir / f"model_{last}.pt")["iter"] == last
     # Stopped once: by the runner when the budget stopped the loop, else by the loop itself.
