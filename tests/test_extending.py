@@ -95,4 +95,5 @@ def test_an_algorithm_is_looked_up_by_name_and_an_unknown_name_is_one_line_namin
     assert str(error.value) == f"Unknown algorithm 'dqn'. Valid algorithms are: {valid}"
     with pytest.raises(UserInputError) as error:
         algorithm("sca", kind="policy type")  # as a policy file's type is checked
-    assert str(error.value) == f"Unknown policy type 'sca'. Did you mean 'sac'? Valid policy types are: {valid}"
+    suggestion = "Did you mean 'sac'?"
+    assert str(error.value) == f"Unknown policy type 'sca'. {suggestion} Valid policy types are: {valid}"

@@ -178,6 +178,15 @@ def test_a_rank_other_than_0_trains_but_leaves_the_run_directory_to_rank_0(fast_
     # what rank 0 wrote stays: cleaning up is rank 0's, not this rank's
     assert sorted(p.name for p in run_dir.iterdir()) == ["config.json", "run.json"]
 
+    def signalled(self, iterations, **options):
+        raise Interrupted(0, signal.SIGTERM)
+
+    monkeypatch.setattr(OnPolicyRunner, "learn", signalled)
+    with pytest.raises(Interrupted) as stop:
+        train(train_request(fast_task, run_dir))
+    assert stop.value.checkpoint is None  # rank 0 saves and names the checkpoint
+    assert sorted(p.name for p in run_dir.iterdir()) == ["config.json", "run.json"]
+
 
 @pytest.mark.parametrize("log_git_diff", [True, False])
 def test_the_code_s_git_state_is_logged_only_when_asked(fast_task, tmp_path, capsys, log_git_diff):
