@@ -3,7 +3,6 @@ locomotion.distributed, checked on values worked by hand; an assertion that fail
 
 from __future__ import annotations
 
-import math
 import os
 
 import torch
@@ -34,12 +33,18 @@ def main() -> None:
 
     assert distributed.any_rank(rank == 1, "cpu") is True and distributed.any_rank(False, "cpu") is False
 
-    # rank 0 holds 1, 2, 3 and rank 1 holds 10, 20: N = 5, μ = 36 / 5 = 7.2,
-    # σ² = (1 + 4 + 9 + 100 + 400) / 5 − 7.2² = 102.8 − 51.84 = 50.96
-    x = torch.tensor([[1.0], [2.0], [3.0]]) if rank == 0 else torch.tensor([[10.0], [20.0]])
+    # Per column. The first: rank 0 holds 1, 2, 3 and rank 1 holds 10, 20: N = 5, μ = 36 / 5 = 7.2,
+    # σ² = (1 + 4 + 9 + 100 + 400) / 5 − 7.2² = 102.8 − 51.84 = 50.96. The second: 0, 0, 0 and 5, 5:
+    # μ = 10 / 5 = 2, σ² = (25 + 25) / 5 − 2² = 6.
+    x = (
+        torch.tensor([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
+        if rank == 0
+        else torch.tensor([[10.0, 5.0], [20.0, 5.0]])
+    )
     count, mean, var = distributed.global_moments(x)
-    assert count.item() == 5 and math.isclose(mean.item(), 7.2, rel_tol=1e-6)
-    assert math.isclose(var.item(), 50.96, rel_tol=1e-6)
+    assert count.item() == 5
+    torch.testing.assert_close(mean, torch.tensor([7.2, 2.0]))
+    torch.testing.assert_close(var, torch.tensor([50.96, 6.0]))
     dist.destroy_process_group()
 
 
