@@ -150,7 +150,7 @@ def _learn(runner: Runner, request: TrainRequest, interrupt: Interrupt, where: R
     try:
         with interrupt:
             runner.learn(iterations, init_at_random_ep_len=True)
-        loop_ended = True  # rsl_rl then saved the last iteration and stopped the writer itself
+        loop_ended = True  # the loop then saved its last iteration and stopped the writer itself
     except (BudgetReached, Interrupted) as stop:  # raised on every rank at the same iteration
         checkpoint = request.run_dir / f"model_{stop.iteration}.pt"
         if isinstance(runner, OnPolicyRunner) and where.is_main:

@@ -81,8 +81,8 @@ def test_a_minutes_budget_counts_from_the_start(
 ):
     """A 10-minute budget whose deadline the runner's clock puts `budget_left_s` seconds after the
     runner sets it (10 minutes back): one already spent stops PPO after its first iteration, which is
-    saved, also with no iteration count (`train --minutes` alone); one with time left lets it finish
-    its 2 iterations."""
+    saved, in a run with no iteration count (`train --minutes` alone); one with time left lets a run
+    of 2 iterations finish them."""
     monkeypatch.setattr(
         runner, "time", SimpleNamespace(monotonic=lambda: time.monotonic() - 600 + budget_left_s)
     )
