@@ -26,7 +26,8 @@ from locomotion.errors import UserInputError
 from locomotion.evaluate import eval_env, evaluate, save_terrain_matrix, terrain_matrix
 from locomotion.figures import save_curves, save_heatmaps
 from locomotion.train.logger import read_metrics
-from locomotion.train.runner import TrainRequest, train
+from locomotion.train.request import TrainRequest
+from locomotion.train.runner import train
 
 DONE = "done.json"
 

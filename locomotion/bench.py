@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import torch
 
-from locomotion.robot import load_robot
+from locomotion.robot import RobotDescriptor
 from locomotion.sim.batched import BatchedSim
 from locomotion.sim.joint_targets import JointTargets
 from locomotion.sim.scene import build_scene
@@ -58,13 +58,18 @@ def time_sim(sim: BatchedSim, steps: int, action_range: float, warmup: int = 10,
 
 
 def run_bench(
-    robot: str, num_envs: int, steps: int, device: str | None, decimation: int = 4, policy: str = "random"
+    robot: RobotDescriptor,
+    num_envs: int,
+    steps: int,
+    device: str | None,
+    decimation: int = 4,
+    policy: str = "random",
 ) -> BenchResult:
     """`policy` zero: actions 0; random: uniform in ±1 (× action_scale) each step."""
-    sim = BatchedSim(build_scene(load_robot(robot)), num_envs, device=device, decimation=decimation)
+    sim = BatchedSim(build_scene(robot), num_envs, device=device, decimation=decimation)
     seconds = time_sim(sim, steps, action_range=0.0 if policy == "zero" else 1.0)
     policy_dt = float(sim.scene.model.opt.timestep) * decimation
-    return BenchResult(robot, policy, sim.device, num_envs, steps, decimation, policy_dt, seconds)
+    return BenchResult(robot.name, policy, sim.device, num_envs, steps, decimation, policy_dt, seconds)
 
 
 def _synchronize(device: str) -> None:

@@ -8,20 +8,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Union, cast
 
 import torch
-from tensordict import TensorDict
 
 from locomotion.algos import algorithm
 from locomotion.errors import UserInputError
 from locomotion.policy_spec import check_fits, env_spec
 from locomotion.train.checkpoint import CheckpointMeta, load_checkpoint
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # tensordict loads with the env or a learner, not where a checkpoint is read
     from rsl_rl.models import MLPModel
+    from tensordict import TensorDict
 
     from locomotion.algos.common import PlayPolicy
     from locomotion.env.env import LocomotionEnv
 
-Policy = Callable[[TensorDict], torch.Tensor]
+Policy = Callable[["TensorDict"], torch.Tensor]
 PlayActor = Union["MLPModel", "PlayPolicy"]  # what the algorithms' `play_actor` make (PPO's, the others')
 _BUNDLED = Path(__file__).resolve().parent / "policies"
 # zero: every action 0, so PD holds the default pose; random: uniform in ±1 (× action_scale) each step

@@ -30,16 +30,19 @@ import zipfile
 import zlib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import mujoco
 import numpy as np
-import torch
 
-from locomotion.env.env import LocomotionEnv, StepResult
 from locomotion.errors import UserInputError
 from locomotion.sim.scene import GROUND, compile_xml
 from locomotion.sim.sensors import sensor_name
+
+if TYPE_CHECKING:  # replay reads rollouts without building an env: no torch, no Warp
+    import torch
+
+    from locomotion.env.env import LocomotionEnv, StepResult
 
 FORMAT = "locomotion-rollout"
 VERSION = 1

@@ -25,10 +25,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from locomotion.bench import run_bench
+    from locomotion.robot import load_robot
 
+    robot = load_robot(args.robot)
     device, num_envs = device_and_envs(args)
-    result = run_bench(args.robot, num_envs, args.steps, device, args.decimation, args.policy)
+    from locomotion.bench import run_bench  # the simulator loads once the input has been checked
+
+    result = run_bench(robot, num_envs, args.steps, device, args.decimation, args.policy)
     print(
         f"robot {result.robot}  policy {result.policy}  device {result.device}  worlds {result.num_envs}  "
         f"steps {result.steps}"

@@ -69,16 +69,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> None:
     from locomotion.cli.runs import task_and_checkpoint
-    from locomotion.evaluate import (
-        eval_env,
-        evaluate,
-        format_held_out,
-        format_report,
-        held_out,
-        json_text,
-        save_terrain_matrix,
-        terrain_matrix,
-    )
     from locomotion.terrain.held_out import held_out_terrain
 
     if args.out is not None and not args.terrain_matrix:
@@ -90,30 +80,41 @@ def run(args: argparse.Namespace) -> None:
             f"--json {args.json}: --terrain-matrix writes its CSV, JSON and heatmap to --out FOLDER"
         )
     task, checkpoint = task_and_checkpoint(args.task, args.checkpoint, tuple(args.overrides))
-    device = chosen_device(args.device)
+    terrains = {spec: held_out_terrain(task.terrain, spec) for spec in args.terrain}
     if args.terrain_matrix:
         out = args.out or Path(f"eval-{task.name}-terrain")
         check_output_dir(out)
+    else:
+        out = args.json or Path(f"eval-{task.name}{'-held-out' if terrains else ''}.json")
+        check_output_file(out, ".json")
+    device = chosen_device(args.device)
+    # Warp and the learners load once the input has been checked: bad input is answered in seconds.
+    from locomotion.evaluate import (
+        eval_env,
+        evaluate,
+        format_held_out,
+        format_report,
+        held_out,
+        json_text,
+        save_terrain_matrix,
+        terrain_matrix,
+    )
+
+    if args.terrain_matrix:
         rows = terrain_matrix(task, checkpoint, args.num_envs, device, graph=not args.eager)
         for path in save_terrain_matrix(rows, out, f"{task.name}: success"):
             print(f"wrote {path}")
         success = sum(r["success_rate"] for r in rows) / len(rows)
         print(f"terrain matrix {task.name}: mean success {success:.2f} over {len(rows)} cells")
         return
-    if args.terrain:
-        terrains = {spec: held_out_terrain(task.terrain, spec) for spec in args.terrain}
-        out = args.json or Path(f"eval-{task.name}-held-out.json")
-        check_output_file(out, ".json")
+    if terrains:
         rows = held_out(task, checkpoint, terrains, args.num_envs, device, graph=not args.eager)
         print(format_held_out(task, checkpoint, rows))
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json_text(rows))
-        print(f"wrote {out}")
-        return
-    out = args.json or Path(f"eval-{task.name}.json")
-    check_output_file(out, ".json")
-    report = evaluate(eval_env(task, args.num_envs, device), checkpoint, graph=not args.eager)
-    print(format_report(report))
+        text = json_text(rows)
+    else:
+        report = evaluate(eval_env(task, args.num_envs, device), checkpoint, graph=not args.eager)
+        print(format_report(report))
+        text = json_text(dataclasses.asdict(report))
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json_text(dataclasses.asdict(report)))
+    out.write_text(text)
     print(f"wrote {out}")

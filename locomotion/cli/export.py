@@ -28,9 +28,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> None:
     from locomotion.cli.runs import export_checkpoint
-    from locomotion.export import export
+    from locomotion.train.checkpoint import load_checkpoint
 
     checkpoint = export_checkpoint(args.checkpoint)
     check_output_dir(args.out if args.out is not None else checkpoint.parent)
+    load_checkpoint(checkpoint)  # a bad file fails before onnx and tensordict load
+    from locomotion.export import export
+
     for path in export(checkpoint, args.out):
         print(f"wrote {path}")

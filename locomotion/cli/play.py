@@ -65,7 +65,6 @@ def run(args: argparse.Namespace) -> None:
             f"--policy {args.policy} runs no checkpoint; give the task or the run directory of {args.task}"
         )
     from locomotion.cli.runs import task_and_checkpoint, task_of
-    from locomotion.play import play
 
     if args.policy:
         task, source = task_of(args.task), args.policy
@@ -82,6 +81,8 @@ def run(args: argparse.Namespace) -> None:
     device, num_envs = device_and_envs(args, cpu=16, gpu=16)
     if args.video and args.robot >= num_envs:
         raise UserInputError(f"--robot {args.robot}: there are robots 0..{num_envs - 1} (--num-envs)")
+    from locomotion.play import play  # Warp and the learners: once the input has been checked
+
     recording = bool(args.record or args.video)
     metrics, rollout = play(task, source, num_envs, args.steps, device, recording, graph=not args.eager)
     print(f"play {task.name}  {_policy_label(source)}  robots {num_envs}  steps {args.steps}")

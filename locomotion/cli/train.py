@@ -11,7 +11,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import NoReturn
 
 from locomotion.algos import ALGORITHMS, DEFAULT_ALGORITHM
 from locomotion.cli.common import (
@@ -25,10 +25,8 @@ from locomotion.cli.common import (
     positive_float,
 )
 from locomotion.errors import UserInputError
+from locomotion.train.request import TrainRequest
 from locomotion.train.wandb_sink import LOGGERS, LoggerSettings, new_wandb_id
-
-if TYPE_CHECKING:
-    from locomotion.train.runner import TrainRequest
 
 DEFAULT_ITERATIONS = 1000
 
@@ -94,46 +92,55 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from locomotion.cli.runs import command
-    from locomotion.config import load_task
-    from locomotion.distributed import rank_device, ranks
-    from locomotion.env.managers import check_terms
-    from locomotion.train.interrupt import Interrupted
-    from locomotion.train.run_dir import has_checkpoint
-    from locomotion.train.runner import TrainRequest, train
+    from locomotion.distributed import ranks
 
     if args.gpus and args.gpus > 1 and not ranks().distributed:
         _launch_torchrun(args)
-    if args.resume is not None:
-        request = _resume_request(args)
-    else:
-        if args.task is None:
-            raise UserInputError("Give a TASK to train, or --resume RUN_DIR")
-        task = load_task(args.task, tuple(args.overrides))
-        check_terms(task)  # before the run dir is made
-        logging = _logger_settings(args)
-        device, num_envs = device_and_envs(args)
-        device = rank_device(device)
-        run_dir = args.run_dir or _default_run_dir(task.name)
-        check_output_dir(run_dir)
-        if (run_dir / "config.json").exists():
-            raise UserInputError(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
-        if any(run_dir.glob("model_*.pt")):
-            raise UserInputError(f"{run_dir} already holds checkpoints (model_*.pt); give another --run-dir")
-        algo = args.algo or DEFAULT_ALGORITHM
-        request = TrainRequest(
-            task,
-            run_dir,
-            num_envs,
-            device,
-            args.seed,
-            _iterations(args),
-            args.minutes,
-            algo=algo,
-            graph=not args.eager,
-            log_git_diff=args.log_git_diff,
-            logging=logging,
-        )
+    _train(_resume_request(args) if args.resume is not None else _new_request(args))
+
+
+def _new_request(args: argparse.Namespace) -> TrainRequest:
+    from locomotion.config import load_task
+    from locomotion.distributed import rank_device
+    from locomotion.env.managers import check_terms
+
+    if args.task is None:
+        raise UserInputError("Give a TASK to train, or --resume RUN_DIR")
+    task = load_task(args.task, tuple(args.overrides))
+    check_terms(task)  # before the run dir is made
+    logging = _logger_settings(args)
+    device, num_envs = device_and_envs(args)
+    device = rank_device(device)
+    run_dir = args.run_dir or _default_run_dir(task.name)
+    check_output_dir(run_dir)
+    if (run_dir / "config.json").exists():
+        raise UserInputError(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
+    if any(run_dir.glob("model_*.pt")):
+        raise UserInputError(f"{run_dir} already holds checkpoints (model_*.pt); give another --run-dir")
+    return TrainRequest(
+        task,
+        run_dir,
+        num_envs,
+        device,
+        args.seed,
+        _iterations(args),
+        args.minutes,
+        algo=args.algo or DEFAULT_ALGORITHM,
+        graph=not args.eager,
+        log_git_diff=args.log_git_diff,
+        logging=logging,
+    )
+
+
+def _train(request: TrainRequest) -> None:
+    """Train as asked. Warp and the learners load only here, once the input has been checked, so that
+    bad input is answered in a second or two."""
+    from locomotion.cli.runs import command
+    from locomotion.distributed import ranks
+    from locomotion.train.interrupt import Interrupted
+    from locomotion.train.run_dir import has_checkpoint
+    from locomotion.train.runner import train
+
     where = ranks()
     if where.is_main:
         ranks_text = f" x {where.world_size} ranks" if where.distributed else ""
@@ -218,7 +225,6 @@ def _resume_request(args: argparse.Namespace) -> TrainRequest:
     from locomotion.cli.runs import resumed_run
     from locomotion.config import read_config
     from locomotion.distributed import rank_device
-    from locomotion.train.runner import TrainRequest
 
     run_dir = resumed_run(args.resume)
     if not (run_dir / "config.json").is_file():

@@ -41,14 +41,18 @@ where without the filter joints pass their limits by up to 1 rad (MuJoCo's limit
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
 from locomotion.config import SafetyConfig
 from locomotion.deploy import Safety, safe_target
 from locomotion.errors import UserInputError
-from locomotion.sim.batched import BatchedSim
 from locomotion.sim.scene import Scene
+
+if TYPE_CHECKING:  # Warp loads only where a sim is built, not where a checkpoint is read
+    from locomotion.sim.batched import BatchedSim
 
 
 def joint_limits(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -13,13 +13,13 @@ from __future__ import annotations
 import contextlib
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
 
-from locomotion.algos import DEFAULT_ALGORITHM, algorithm
-from locomotion.config import TaskConfig, save_config
+from locomotion.algos import algorithm
+from locomotion.config import save_config
 from locomotion.distributed import Ranks, ranks
 from locomotion.env.env import LocomotionEnv
 from locomotion.files import write_text_atomic
@@ -33,29 +33,11 @@ from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import BudgetReached, truncate_metrics
 from locomotion.train.off_policy import OffPolicyRunner
 from locomotion.train.on_policy import OnPolicyRunner
+from locomotion.train.request import TrainRequest
 from locomotion.train.run_dir import new_run_dir
 from locomotion.train.vecenv import RslRlVecEnv
-from locomotion.train.wandb_sink import LoggerSettings
 
 Runner = OnPolicyRunner | OffPolicyRunner
-
-
-@dataclass(frozen=True)
-class TrainRequest:
-    """What `locomotion train` was asked for. Exactly one of iterations/minutes is set."""
-
-    task: TaskConfig
-    run_dir: Path
-    num_envs: int
-    device: str | None
-    seed: int
-    iterations: int | None
-    minutes: float | None
-    resume: bool = False
-    algo: str = DEFAULT_ALGORITHM  # a name in locomotion.algos.ALGORITHMS
-    graph: bool = True  # replay each policy step from CUDA graphs (on CUDA); False: eager
-    log_git_diff: bool = False  # rsl_rl's git/<repo>.diff of the code's repositories (PPO)
-    logging: LoggerSettings = field(default_factory=LoggerSettings)  # TensorBoard or W&B, beside metrics.csv
 
 
 def train(request: TrainRequest) -> Path | None:

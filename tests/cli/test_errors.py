@@ -104,6 +104,38 @@ def test_bad_input_is_one_line(case, argv, message):
     assert_one_line_error(run_cli(*argv), argv[0], message)
 
 
+# Bad input to each command, in one fresh process, then what had been imported: a typo is answered
+# before Warp's kernels, the learners and onnx load (about 5 s of imports on CI's machine).
+_BEFORE_THE_WORK = textwrap.dedent(
+    """
+    import sys
+    from locomotion.cli import main
+
+    assert main(["replay", "nowhere.npz"]) == 2
+    print("replay:", [m for m in ("torch",) if m in sys.modules])
+    for words in (
+        ["train", "go1-flatt", "--device", "cpu"],
+        ["train", "--resume", "nowhere"],
+        ["play", "go1-flat", "--checkpoint", "nowhere.pt", "--device", "cpu"],
+        ["eval", "go1-flat", "--json", ".", "--device", "cpu"],
+        ["export", "nowhere.pt"],
+        ["bench", "--robot", "nobot"],
+        ["bench", "--device", "cuda:abc"],
+    ):
+        assert main(words) == 2, words
+    print("the others:", [m for m in ("mujoco_warp", "rsl_rl", "onnx") if m in sys.modules])
+    """
+)
+
+
+def test_bad_input_is_answered_before_the_work_loads(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-c", _BEFORE_THE_WORK], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == ["replay: []", "the others: []"], result.stderr
+
+
 def test_corrupt_and_foreign_checkpoints(tmp_path):
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a zip file at all")

@@ -11,7 +11,7 @@ import pytest
 
 from locomotion.config import TaskConfig, load_task
 from locomotion.train.logger import RunWriter
-from locomotion.train.runner import TrainRequest
+from locomotion.train.request import TrainRequest
 from tests.conftest import FAST_PPO_SETTINGS
 
 # Small networks and batches of SAC, TD3 or DDPG for the CPU; 4 env steps and 4 updates an iteration.
