@@ -25,7 +25,8 @@ from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
 
 
 def test_normalizer_statistics_equal_those_of_all_samples_at_once():
-    data = torch.randn(100, 3) * torch.tensor([1.0, 5.0, 0.1]) + torch.tensor([0.0, -3.0, 7.0])
+    noise = torch.randn(100, 3, generator=torch.Generator().manual_seed(0))
+    data = noise * torch.tensor([1.0, 5.0, 0.1]) + torch.tensor([0.0, -3.0, 7.0])
     normalizer = Normalizer(3)
     for chunk in data.split([1, 9, 40, 50]):  # uneven batches, the first a single sample
         normalizer.update(chunk)
@@ -33,7 +34,8 @@ def test_normalizer_statistics_equal_those_of_all_samples_at_once():
     torch.testing.assert_close(normalizer.var, data.var(0, unbiased=False))
     assert normalizer.count == 100
     expected = (data - data.mean(0)) / (data.std(0, unbiased=False) + 1e-2)
-    torch.testing.assert_close(normalizer(data), expected)
+    # float32: the third column's mean, near 7, is known to about 1e-6, then divided by its std of 0.1
+    torch.testing.assert_close(normalizer(data), expected, atol=1e-4, rtol=0)
 
 
 def test_the_normalizer_still_counts_single_samples_after_2_to_the_24():
