@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> None:
 
     robot = load_robot(args.robot)
     device, num_envs = device_and_envs(args)
-    from locomotion.bench import run_bench  # the simulator loads once the input has been checked
+    from locomotion.bench import run_bench  # heavy: once the input is checked (locomotion/cli/__init__.py)
 
     result = run_bench(robot, num_envs, args.steps, device, args.decimation, args.policy)
     print(

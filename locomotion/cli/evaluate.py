@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> None:
         out = args.json or Path(f"eval-{task.name}{'-held-out' if terrains else ''}.json")
         check_output_file(out, ".json")
     device = chosen_device(args.device)
-    # Warp and the learners load once the input has been checked: bad input is answered in seconds.
+    # heavy: once the input is checked (locomotion/cli/__init__.py)
     from locomotion.evaluate import (
         eval_env,
         evaluate,

@@ -32,8 +32,8 @@ def run(args: argparse.Namespace) -> None:
 
     checkpoint = export_checkpoint(args.checkpoint)
     check_output_dir(args.out if args.out is not None else checkpoint.parent)
-    load_checkpoint(checkpoint)  # a bad file fails before onnx and tensordict load
-    from locomotion.export import export
+    load_checkpoint(checkpoint)  # a bad file fails here, export() reads it again
+    from locomotion.export import export  # heavy: once the input is checked (locomotion/cli/__init__.py)
 
     for path in export(checkpoint, args.out):
         print(f"wrote {path}")

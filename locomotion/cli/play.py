@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> None:
     device, num_envs = device_and_envs(args, cpu=16, gpu=16)
     if args.video and args.robot >= num_envs:
         raise UserInputError(f"--robot {args.robot}: there are robots 0..{num_envs - 1} (--num-envs)")
-    from locomotion.play import play  # Warp and the learners: once the input has been checked
+    from locomotion.play import play  # heavy: once the input is checked (locomotion/cli/__init__.py)
 
     recording = bool(args.record or args.video)
     metrics, rollout = play(task, source, num_envs, args.steps, device, recording, graph=not args.eager)

@@ -92,21 +92,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from locomotion.distributed import ranks
+    if args.gpus and args.gpus > 1:
+        from locomotion.distributed import ranks
 
-    if args.gpus and args.gpus > 1 and not ranks().distributed:
-        _launch_torchrun(args)
+        if not ranks().distributed:
+            _launch_torchrun(args)
     _train(_resume_request(args) if args.resume is not None else _new_request(args))
 
 
 def _new_request(args: argparse.Namespace) -> TrainRequest:
     from locomotion.config import load_task
-    from locomotion.distributed import rank_device
-    from locomotion.env.managers import check_terms
 
     if args.task is None:
         raise UserInputError("Give a TASK to train, or --resume RUN_DIR")
     task = load_task(args.task, tuple(args.overrides))
+    from locomotion.distributed import rank_device  # torch: after the task's names and values
+    from locomotion.env.managers import check_terms
+
     check_terms(task)  # before the run dir is made
     logging = _logger_settings(args)
     device, num_envs = device_and_envs(args)
@@ -133,8 +135,7 @@ def _new_request(args: argparse.Namespace) -> TrainRequest:
 
 
 def _train(request: TrainRequest) -> None:
-    """Train as asked. Warp and the learners load only here, once the input has been checked, so that
-    bad input is answered in a second or two."""
+    """Train as asked: the simulator and the learners load only here (see locomotion/cli/__init__.py)."""
     from locomotion.cli.runs import command
     from locomotion.distributed import ranks
     from locomotion.train.interrupt import Interrupted

@@ -1,4 +1,4 @@
-"""What `locomotion train` is asked for: checked and built before Warp and the learners load."""
+"""`TrainRequest` apart from the runner: the CLI builds one before the runner's imports load Warp."""
 
 from __future__ import annotations
 

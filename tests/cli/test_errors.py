@@ -104,36 +104,44 @@ def test_bad_input_is_one_line(case, argv, message):
     assert_one_line_error(run_cli(*argv), argv[0], message)
 
 
-# Bad input to each command, in one fresh process, then what had been imported: a typo is answered
-# before Warp's kernels, the learners and onnx load (about 5 s of imports on CI's machine).
-_BEFORE_THE_WORK = textwrap.dedent(
-    """
-    import sys
-    from locomotion.cli import main
+# Bad input to each command, its one-line error, and the modules it must leave unimported: a typo is
+# answered before Warp's kernels, rsl_rl, tensordict and onnx load (about 5 s on CI's machine).
+_HEAVY = ["mujoco_warp", "rsl_rl", "tensordict", "onnx"]
+_BEFORE_THE_WORK = [
+    (["replay", "nowhere.npz"], "Rollout file not found: nowhere.npz", ["torch"]),
+    (["train", "go1-flatt"], "Unknown task 'go1-flatt'", ["torch"]),
+    (["train", "go1-flat", "--set", "comands.heading=true"], "Unknown key 'comands'", ["torch"]),
+    (["train", "--resume", "nowhere"], "not a run directory", _HEAVY),
+    (["play", "go1-flat", "--checkpoint", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
+    (["eval", "go1-flat", "--json", "."], "is a directory; give a file name ending in .json", _HEAVY),
+    (["eval", "go1-flat", "--terrain", "stair:step_height=0.1"], "Unknown terrain type 'stair'", _HEAVY),
+    (["export", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
+    (["bench", "--robot", "nobot"], "Unknown robot 'nobot'", _HEAVY),
+    (["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'", _HEAVY),
+]
+# In one fresh process, in that order (each entry's modules are still unimported after it).
+_RUN_IN_ORDER = """
+import json, sys
+from locomotion.cli import main
 
-    assert main(["replay", "nowhere.npz"]) == 2
-    print("replay:", [m for m in ("torch",) if m in sys.modules])
-    for words in (
-        ["train", "go1-flatt", "--device", "cpu"],
-        ["train", "--resume", "nowhere"],
-        ["play", "go1-flat", "--checkpoint", "nowhere.pt", "--device", "cpu"],
-        ["eval", "go1-flat", "--json", ".", "--device", "cpu"],
-        ["export", "nowhere.pt"],
-        ["bench", "--robot", "nobot"],
-        ["bench", "--device", "cuda:abc"],
-    ):
-        assert main(words) == 2, words
-    print("the others:", [m for m in ("mujoco_warp", "rsl_rl", "onnx") if m in sys.modules])
-    """
-)
+for words, _, unimported in json.loads(sys.argv[1]):
+    print(" ".join(words), main(words), [m for m in unimported if m in sys.modules])
+"""
 
 
 def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     result = subprocess.run(
-        [sys.executable, "-c", _BEFORE_THE_WORK], capture_output=True, text=True, timeout=300, cwd=tmp_path
+        [sys.executable, "-c", _RUN_IN_ORDER, json.dumps(_BEFORE_THE_WORK)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr
-    assert result.stdout.splitlines() == ["replay: []", "the others: []"], result.stderr
+    assert result.stdout.splitlines() == [f"{' '.join(words)} 2 []" for words, _, _ in _BEFORE_THE_WORK]
+    errors = [line for line in result.stderr.splitlines() if ": error: " in line]
+    for (words, message, _), line in zip(_BEFORE_THE_WORK, errors, strict=True):
+        assert line.startswith(f"locomotion {words[0]}: error: ") and message in line, line
 
 
 def test_corrupt_and_foreign_checkpoints(tmp_path):
