@@ -34,7 +34,8 @@ def test_normalizer_statistics_equal_those_of_all_samples_at_once():
     torch.testing.assert_close(normalizer.var, data.var(0, unbiased=False))
     assert normalizer.count == 100
     expected = (data - data.mean(0)) / (data.std(0, unbiased=False) + 1e-2)
-    # float32: the third column's mean, near 7, is known to about 1e-6, then divided by its std of 0.1
+    # float32: the third column's mean, near 7, is known to about 1e-6, then divided by its std of 0.1:
+    # errors up to about 1.5e-5
     torch.testing.assert_close(normalizer(data), expected, atol=1e-4, rtol=0)
 
 

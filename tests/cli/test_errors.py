@@ -104,13 +104,14 @@ def test_bad_input_is_one_line(case, argv, message):
     assert_one_line_error(run_cli(*argv), argv[0], message)
 
 
-# Bad input to each command, its one-line error, and the modules it must leave unimported: a typo is
-# answered before Warp's kernels, rsl_rl, tensordict and onnx load (about 5 s on CI's machine).
+# Bad input to train, play, eval, export, bench and replay, a part of its error line, and the modules
+# it must not load: a bad name, path or file is answered before Warp's kernels, rsl_rl, tensordict and
+# onnx load (about 5 s on CI's machine). Not a bad term parameter: its check loads torch and tensordict.
 _HEAVY = ["mujoco_warp", "rsl_rl", "tensordict", "onnx"]
-_BEFORE_THE_WORK = [
-    (["replay", "nowhere.npz"], "Rollout file not found: nowhere.npz", ["torch"]),
-    (["train", "go1-flatt"], "Unknown task 'go1-flatt'", ["torch"]),
-    (["train", "go1-flat", "--set", "comands.heading=true"], "Unknown key 'comands'", ["torch"]),
+_BAD_INPUT = [
+    (["replay", "nowhere.npz"], "Rollout file not found: nowhere.npz", ["torch", *_HEAVY]),
+    (["train", "go1-flatt"], "Unknown task 'go1-flatt'", ["torch", *_HEAVY]),
+    (["train", "go1-flat", "--set", "comands.heading=true"], "Unknown key 'comands'", ["torch", *_HEAVY]),
     (["train", "--resume", "nowhere"], "not a run directory", _HEAVY),
     (["play", "go1-flat", "--checkpoint", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
     (["eval", "go1-flat", "--json", "."], "is a directory; give a file name ending in .json", _HEAVY),
@@ -119,28 +120,28 @@ _BEFORE_THE_WORK = [
     (["bench", "--robot", "nobot"], "Unknown robot 'nobot'", _HEAVY),
     (["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'", _HEAVY),
 ]
-# In one fresh process, in that order (each entry's modules are still unimported after it).
+# All in one fresh process, so a module stays loaded once imported: the torch-free cases come first.
 _RUN_IN_ORDER = """
 import json, sys
 from locomotion.cli import main
 
-for words, _, unimported in json.loads(sys.argv[1]):
-    print(" ".join(words), main(words), [m for m in unimported if m in sys.modules])
+for words, _, must_not_load in json.loads(sys.argv[1]):
+    print(" ".join(words), main(words), [m for m in must_not_load if m in sys.modules])
 """
 
 
 def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     result = subprocess.run(
-        [sys.executable, "-c", _RUN_IN_ORDER, json.dumps(_BEFORE_THE_WORK)],
+        [sys.executable, "-c", _RUN_IN_ORDER, json.dumps(_BAD_INPUT)],
         capture_output=True,
         text=True,
         timeout=300,
         cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr
-    assert result.stdout.splitlines() == [f"{' '.join(words)} 2 []" for words, _, _ in _BEFORE_THE_WORK]
+    assert result.stdout.splitlines() == [f"{' '.join(words)} 2 []" for words, _, _ in _BAD_INPUT]
     errors = [line for line in result.stderr.splitlines() if ": error: " in line]
-    for (words, message, _), line in zip(_BEFORE_THE_WORK, errors, strict=True):
+    for (words, message, _), line in zip(_BAD_INPUT, errors, strict=True):
         assert line.startswith(f"locomotion {words[0]}: error: ") and message in line, line
 
 
