@@ -13,85 +13,21 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from locomotion.algos import DEFAULT_ALGORITHM
-from locomotion.config import TaskConfig, load_task
-from locomotion.env.managers import check_terms
-from locomotion.errors import UserInputError
+from locomotion.ablation import DONE, Ablation
 from locomotion.evaluate import eval_env, evaluate, save_terrain_matrix, terrain_matrix
 from locomotion.figures import save_curves, save_heatmaps
 from locomotion.train.logger import read_metrics
 from locomotion.train.request import TrainRequest
 from locomotion.train.runner import train
 
-DONE = "done.json"
-
-
-@dataclass(frozen=True)
-class Ablation:
-    task_name: str
-    key: str
-    values: tuple[str, ...]
-    seeds: int
-    iterations: int | None
-    minutes: float | None
-    out: Path
-    device: str
-    num_envs: int
-    overrides: tuple[str, ...] = ()  # `--set key=value` for every variant
-    algo: str = DEFAULT_ALGORITHM  # a name in locomotion.algos.ALGORITHMS
-
-    def label(self, value: str) -> str:
-        return f"{self.key}={value}"
-
-    def task(self, value: str) -> TaskConfig:
-        """The task of the variant `value`: the overrides, then the varied key."""
-        return load_task(self.task_name, (*self.overrides, self.label(value)))
-
-    def run_dir(self, value: str, seed: int) -> Path:
-        return self.out / "runs" / self.label(value).replace("/", "_") / f"seed_{seed}"
-
-    def settings(self) -> dict[str, Any]:
-        """What every run shares besides the varied key and the seed (kept in done.json)."""
-        return {
-            "algo": self.algo,
-            "overrides": list(self.overrides),
-            "iterations": self.iterations,
-            "minutes": self.minutes,
-            "num_envs": self.num_envs,
-        }
-
-
-def parse_vary(text: str) -> tuple[str, tuple[str, ...]]:
-    """`KEY=V1,V2,...` -> (KEY, values); commas inside [...] belong to a value (`k=[0,1],[1,2]`)."""
-    key, sep, rest = text.partition("=")
-    values, depth, current = [], 0, ""
-    for char in rest:
-        depth += {"[": 1, "]": -1}.get(char, 0)
-        if char == "," and depth == 0:
-            values.append(current)
-            current = ""
-        else:
-            current += char
-    values.append(current)
-    values = [v.strip() for v in values]
-    if not sep or not key or len(values) < 2 or not all(values):
-        raise UserInputError(f"--vary expects KEY=V1,V2[,...] with at least two values, got {text!r}")
-    return key, tuple(values)
-
 
 def run_ablation(ablation: Ablation) -> Path:
     """Train and evaluate what is not done yet, then write the report; returns report.md."""
-    for value in ablation.values:  # a bad key or value fails before any training
-        check_terms(ablation.task(value))
-    for value in ablation.values:  # and so does a finished run that these settings did not train
-        for seed in range(ablation.seeds):
-            _check_finished_run(ablation, ablation.run_dir(value, seed))
+    ablation.check()
     for value in ablation.values:
         for seed in range(ablation.seeds):
             run_dir = ablation.run_dir(value, seed)
@@ -101,21 +37,6 @@ def run_ablation(ablation: Ablation) -> Path:
             shutil.rmtree(run_dir, ignore_errors=True)  # `train` makes it afresh
             _train_and_evaluate(ablation, value, seed, run_dir)
     return write_report(ablation)
-
-
-def _check_finished_run(ablation: Ablation, run_dir: Path) -> None:
-    if not (run_dir / DONE).exists():
-        return
-    # done.json files from before --algo and --set existed hold no settings: PPO, no overrides
-    recorded = json.loads((run_dir / DONE).read_text()).get("settings", {"algo": "ppo", "overrides": []})
-    wanted = ablation.settings()
-    differ = [key for key in recorded if recorded[key] != wanted.get(key)]
-    if differ:
-        was = ", ".join(f"{key} {recorded[key]!r}" for key in differ)
-        now = ", ".join(f"{key} {wanted.get(key)!r}" for key in differ)
-        raise UserInputError(
-            f"{run_dir} was trained with {was}, not {now}: give another --out, or remove the folder"
-        )
 
 
 def _train_and_evaluate(ablation: Ablation, value: str, seed: int, run_dir: Path) -> None:

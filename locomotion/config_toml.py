@@ -19,11 +19,11 @@ from typing import Any
 
 from locomotion.checked_dataclasses import LOADED, REST, keyword_parameters, resolve_annotation
 from locomotion.config import TaskConfig
-from locomotion.env.managers import check_terms
 from locomotion.env.observations import OBSERVATIONS
 from locomotion.env.registry import Registry
 from locomotion.env.rewards import REWARDS
 from locomotion.env.terminations import TERMINATIONS
+from locomotion.env.terms import check_terms
 from locomotion.ranges import range_of
 from locomotion.terrain.grid import level_params
 

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from locomotion.ablate import DONE, Ablation, run_ablation, write_report
+from locomotion.ablate import run_ablation, write_report
+from locomotion.ablation import DONE, Ablation
 from locomotion.errors import UserInputError
 
 # per variant and seed: Train/mean_reward at iterations 0..2, Safety/intervention_rate (or none)

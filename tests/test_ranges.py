@@ -25,11 +25,11 @@ from locomotion.checked_dataclasses import (
     resolve_annotation,
 )
 from locomotion.config import TaskConfig, bundled_tasks, config_from_dict
-from locomotion.env.managers import check_terms
 from locomotion.env.observations import OBSERVATIONS
 from locomotion.env.registry import Registry
 from locomotion.env.rewards import REWARDS
 from locomotion.env.terminations import TERMINATIONS
+from locomotion.env.terms import check_terms
 from locomotion.errors import UserInputError
 from locomotion.ranges import POSITIVE, Range, range_of
 from locomotion.robot import RobotDescriptor, bundled_robots

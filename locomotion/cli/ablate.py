@@ -47,15 +47,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from locomotion.ablate import Ablation, parse_vary, run_ablation
+    from locomotion.ablation import Ablation, parse_vary
     from locomotion.config import load_task
-    from locomotion.train.interrupt import Interrupted
 
     key, values = parse_vary(args.vary)
     task = load_task(args.task)
-    device, num_envs = device_and_envs(args)
     out = args.out or Path("ablations") / task.name / key
     check_output_dir(out)
+    device, num_envs = device_and_envs(args)
     ablation = Ablation(
         task_name=args.task,
         key=key,
@@ -69,6 +68,12 @@ def run(args: argparse.Namespace) -> None:
         overrides=tuple(args.overrides),
         algo=args.algo,
     )
+    ablation.check()  # run_ablation checks too; here, before its imports
+    from locomotion.ablate import (
+        run_ablation,  # heavy: once the input is checked (locomotion/cli/__init__.py)
+    )
+    from locomotion.train.interrupt import Interrupted
+
     try:
         report = run_ablation(ablation)
     except Interrupted as stop:

@@ -107,7 +107,7 @@ def _new_request(args: argparse.Namespace) -> TrainRequest:
         raise UserInputError("Give a TASK to train, or --resume RUN_DIR")
     task = load_task(args.task, tuple(args.overrides))
     from locomotion.distributed import rank_device  # torch: after the task's names and values
-    from locomotion.env.managers import check_terms
+    from locomotion.env.terms import check_terms
 
     check_terms(task)  # before the run dir is made
     logging = _logger_settings(args)

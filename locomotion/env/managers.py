@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import torch
 from tensordict import TensorDict
 
-from locomotion.config import ObsGroupConfig, RewardTermConfig, TaskConfig, TerminationTermConfig
+from locomotion.config import ObsGroupConfig, RewardTermConfig, TerminationTermConfig
 from locomotion.env.observations import OBSERVATIONS
 from locomotion.env.rewards import REWARDS
 from locomotion.env.terminations import TERMINATIONS
@@ -43,17 +43,6 @@ class ObsSlice:
     name: str
     start: int
     size: int
-
-
-def check_terms(task: TaskConfig) -> None:
-    """Every term name and parameter of `task`, checked before an env is built or a run dir made."""
-    for group, cfg in task.observations.items():
-        for name, term in cfg.terms.items():
-            OBSERVATIONS.check(name, term.params, f"observations.{group}.terms.{name}")
-    for name, reward in task.rewards.items():
-        REWARDS.check(name, reward.params, f"rewards.{name}")
-    for name, termination in task.terminations.items():
-        TERMINATIONS.check(name, termination.params, f"terminations.{name}")
 
 
 class ObservationManager:

@@ -28,7 +28,7 @@ import torch
 
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
-from locomotion.env.managers import check_terms
+from locomotion.env.terms import check_terms
 from locomotion.errors import UserInputError
 
 try:

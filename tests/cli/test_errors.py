@@ -104,10 +104,11 @@ def test_bad_input_is_one_line(case, argv, message):
     assert_one_line_error(run_cli(*argv), argv[0], message)
 
 
-# Bad input to train, play, eval, export, bench and replay, a part of its error line, and the modules
-# it must not load: a bad name, path or file is answered before Warp's kernels, rsl_rl, tensordict and
-# onnx load (about 5 s on CI's machine). Not a bad term parameter: its check loads torch and tensordict.
+# Bad input to train, play, eval, export, bench, replay and ablate, a part of its error line, and the
+# modules it must not load: a bad name, path, file or term parameter is answered before Warp's
+# kernels, rsl_rl, tensordict and onnx load (about 5 s on CI's machine), and before any folder is made.
 _HEAVY = ["mujoco_warp", "rsl_rl", "tensordict", "onnx"]
+_BAD_TERM = "rewards.feet_air_time.threshold"
 _BAD_INPUT = [
     (["replay", "nowhere.npz"], "Rollout file not found: nowhere.npz", ["torch", *_HEAVY]),
     (["train", "go1-flatt"], "Unknown task 'go1-flatt'", ["torch", *_HEAVY]),
@@ -119,6 +120,9 @@ _BAD_INPUT = [
     (["export", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
     (["bench", "--robot", "nobot"], "Unknown robot 'nobot'", _HEAVY),
     (["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'", _HEAVY),
+    (["train", "go1-flat", "--set", f"{_BAD_TERM}=abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
+    (["ablate", "go1-flat", "--vary", "terain.curriculum=true,false"], "Unknown key 'terain'", _HEAVY),
+    (["ablate", "go1-flat", "--vary", f"{_BAD_TERM}=0.5,abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
 ]
 # All in one fresh process, so a module stays loaded once imported: the torch-free cases come first.
 _RUN_IN_ORDER = """
@@ -143,6 +147,7 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     errors = [line for line in result.stderr.splitlines() if ": error: " in line]
     for (words, message, _), line in zip(_BAD_INPUT, errors, strict=True):
         assert line.startswith(f"locomotion {words[0]}: error: ") and message in line, line
+    assert list(tmp_path.iterdir()) == []  # no run dir or report folder was made
 
 
 def test_corrupt_and_foreign_checkpoints(tmp_path):
@@ -191,20 +196,6 @@ def test_outputs_that_cannot_be_written_fail_before_any_work(tmp_path):
     result = run_cli("replay", "gait.npz", "--html", tmp_path)
     assert_one_line_error(result, "replay", "is a directory; give a file name ending in .html")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
-
-
-def test_a_bad_term_parameter_fails_before_a_run_dir_is_made(tmp_path):
-    bad = "rewards.feet_air_time.threshold"
-    message = f"{bad}: expected a number, got 'abc'"
-    result = run_cli(
-        "train", "go1-flat", "--set", f"{bad}=abc", "--run-dir", tmp_path / "run", "--device", "cpu"
-    )
-    assert_one_line_error(result, "train", message)
-    result = run_cli(
-        "ablate", "go1-flat", "--vary", f"{bad}=0.5,abc", "--out", tmp_path / "ab", "--device", "cpu"
-    )
-    assert_one_line_error(result, "ablate", message)  # before the 0.5 variant trains
-    assert list(tmp_path.iterdir()) == []
 
 
 def test_checkpoints_are_never_overwritten(trained_run, tmp_path):

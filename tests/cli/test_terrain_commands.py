@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from locomotion.ablate import parse_vary
+from locomotion.ablation import parse_vary
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
@@ -129,21 +129,6 @@ def test_vary_parsing():
     assert parse_vary("commands.lin_vel_x=[-1, 1],[-2, 2]") == ("commands.lin_vel_x", ("[-1, 1]", "[-2, 2]"))
     with pytest.raises(UserInputError, match="at least two values"):
         parse_vary("terrain.curriculum=true")
-
-
-def test_ablate_rejects_an_unknown_key_before_training(tiny_task, tmp_path):
-    result = run_cli(
-        "ablate",
-        tiny_task,
-        "--vary",
-        "terrain.curiculum=true,false",
-        "--device",
-        "cpu",
-        "--out",
-        tmp_path / "a",
-    )
-    assert result.returncode == 2 and "Unknown key 'terrain.curiculum'" in result.stderr
-    assert not (tmp_path / "a" / "runs").exists()
 
 
 def test_an_env_continues_saved_curricula_on_the_saved_tiles(tiny_task):

@@ -23,9 +23,9 @@ from locomotion.env.managers import (
     RewardManager,
     TerminationManager,
     _check_output,
-    check_terms,
 )
 from locomotion.env.terminations import TERMINATIONS
+from locomotion.env.terms import check_terms
 from locomotion.errors import UserInputError
 from locomotion.ranges import NON_NEGATIVE
 
