@@ -11,13 +11,13 @@ per robot, as the `height_scan` term samples them. Worlds whose physics overflow
 from __future__ import annotations
 
 import argparse
-import time
 
 import torch
 
 from locomotion.bench import time_sim
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
+from locomotion.train.logger import device_clock
 
 
 def main() -> None:
@@ -38,15 +38,15 @@ def main() -> None:
     seconds = time_sim(env.sim, args.steps, action_range=1.0)
     overflowed = int(env.sim.faults().sum())
     points = torch.rand(args.num_envs, 187, 2, device=env.device) * 8.0  # the 17 × 11 scan of go1-rough
-    start = time.perf_counter()
+    start = device_clock(env.device)  # each clock read waits for the GPU: CUDA work is asynchronous
     for _ in range(args.steps):
         env.ground_height(points)
-    scan = (time.perf_counter() - start) / args.steps
+    scan = (device_clock(env.device) - start) / args.steps
     actions = torch.empty(args.num_envs, env.num_actions, device=env.device)
-    start = time.perf_counter()
+    start = device_clock(env.device)
     for _ in range(args.steps):
         env.step(actions.uniform_(-1, 1))
-    step = (time.perf_counter() - start) / args.steps
+    step = (device_clock(env.device) - start) / args.steps
     terrain = env.sim.scene.terrain
     assert terrain is not None, "a terrain task"
     print(f"task {args.task}  device {env.device}  worlds {args.num_envs}  steps {args.steps}")

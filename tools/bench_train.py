@@ -36,7 +36,8 @@ def first_iteration_logged(metrics: Path) -> bool:
 
 def bench(args: argparse.Namespace) -> dict:
     repo = args.repo.resolve()
-    with tempfile.TemporaryDirectory() as tmp:
+    # stderr to a file, not a pipe: a pipe nobody reads until the end would stall a talkative run
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryFile() as errors:
         run_dir = Path(tmp) / "run"
         command = [
             sys.executable, "-m", "locomotion", "train", args.task, "--num-envs", str(args.num_envs),
@@ -45,16 +46,15 @@ def bench(args: argparse.Namespace) -> dict:
         ]  # fmt: skip
         env = os.environ | {"PYTHONPATH": os.pathsep.join([str(repo), os.environ.get("PYTHONPATH", "")])}
         start = time.monotonic()
-        process = subprocess.Popen(
-            command, cwd=repo, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-        )
+        process = subprocess.Popen(command, cwd=repo, env=env, stdout=subprocess.DEVNULL, stderr=errors)
         to_first = None
         while process.poll() is None:
             if to_first is None and first_iteration_logged(run_dir / METRICS_CSV):
                 to_first = time.monotonic() - start
             time.sleep(0.05)
         if process.returncode != 0:
-            sys.exit(f"train failed ({process.returncode}): {process.stderr.read().decode()[-2000:]}")
+            errors.seek(0)
+            sys.exit(f"train failed ({process.returncode}): {errors.read().decode()[-2000:]}")
         metrics = read_metrics(run_dir)
 
     def median(tag: str) -> float:
