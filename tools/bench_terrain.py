@@ -38,11 +38,13 @@ def main() -> None:
     seconds = time_sim(env.sim, args.steps, action_range=1.0)
     overflowed = int(env.sim.faults().sum())
     points = torch.rand(args.num_envs, 187, 2, device=env.device) * 8.0  # the 17 × 11 scan of go1-rough
+    env.ground_height(points)  # untimed: the kernels' first launches
     start = device_clock(env.device)  # each clock read waits for the GPU: CUDA work is asynchronous
     for _ in range(args.steps):
         env.ground_height(points)
     scan = (device_clock(env.device) - start) / args.steps
     actions = torch.empty(args.num_envs, env.num_actions, device=env.device)
+    env.step(actions.uniform_(-1, 1))
     start = device_clock(env.device)
     for _ in range(args.steps):
         env.step(actions.uniform_(-1, 1))

@@ -69,9 +69,8 @@ def run(args: argparse.Namespace) -> None:
         algo=args.algo,
     )
     ablation.check()  # run_ablation checks too; here, before its imports
-    from locomotion.ablate import (
-        run_ablation,  # heavy: once the input is checked (locomotion/cli/__init__.py)
-    )
+    # heavy: once the input is checked (locomotion/cli/__init__.py)
+    from locomotion.ablate import run_ablation
     from locomotion.train.interrupt import Interrupted
 
     try:

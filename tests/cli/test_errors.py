@@ -122,6 +122,7 @@ _BAD_INPUT = [
     (["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'", _HEAVY),
     (["train", "go1-flat", "--set", f"{_BAD_TERM}=abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
     (["ablate", "go1-flat", "--vary", "terain.curriculum=true,false"], "Unknown key 'terain'", _HEAVY),
+    (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--set", "comands.x=1"], "key 'comands'", _HEAVY),
     (["ablate", "go1-flat", "--vary", f"{_BAD_TERM}=0.5,abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
 ]
 # All in one fresh process, so a module stays loaded once imported: the torch-free cases come first.
