@@ -3,13 +3,13 @@ actions (the default pose held) or random ones."""
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import torch
 
 from locomotion.robot import RobotDescriptor
 from locomotion.sim.batched import BatchedSim
+from locomotion.sim.device import device_clock
 from locomotion.sim.joint_targets import JointTargets
 from locomotion.sim.scene import build_scene
 
@@ -49,12 +49,10 @@ def time_sim(sim: BatchedSim, steps: int, action_range: float, warmup: int = 10,
 
     for _ in range(warmup):
         policy_step()
-    _synchronize(sim.device)
-    start = time.perf_counter()
+    start = device_clock(sim.device)
     for _ in range(steps):
         policy_step()
-    _synchronize(sim.device)
-    return time.perf_counter() - start
+    return device_clock(sim.device) - start
 
 
 def run_bench(
@@ -70,8 +68,3 @@ def run_bench(
     seconds = time_sim(sim, steps, action_range=0.0 if policy == "zero" else 1.0)
     policy_dt = float(sim.scene.model.opt.timestep) * decimation
     return BenchResult(robot.name, policy, sim.device, num_envs, steps, decimation, policy_dt, seconds)
-
-
-def _synchronize(device: str) -> None:
-    if device.startswith("cuda"):
-        torch.cuda.synchronize(device)

@@ -17,7 +17,7 @@ import torch
 from locomotion.bench import time_sim
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
-from locomotion.train.logger import device_clock
+from locomotion.sim.device import device_clock
 
 
 def main() -> None:

@@ -6,6 +6,7 @@ import contextlib
 import os
 import sys
 import tempfile
+import time
 from collections.abc import Iterator
 
 import torch
@@ -64,3 +65,10 @@ def resolve_device(requested: str | None = None) -> str:
     if int(index) >= count:
         raise DeviceError(f"--device {requested} was asked for, but there are only {count} CUDA devices")
     return f"cuda:{int(index)}"
+
+
+def device_clock(device: str) -> float:
+    """The monotonic clock, read once the device has finished its queued work (one sync)."""
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
+    return time.monotonic()

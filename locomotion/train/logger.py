@@ -120,13 +120,6 @@ def truncate_metrics(run_dir: Path, last_iteration: int) -> None:
     write_text_atomic(path, "".join(kept))
 
 
-def device_clock(device: str) -> float:
-    """The monotonic clock, read once the device has finished its queued work (one sync)."""
-    if device.startswith("cuda"):
-        torch.cuda.synchronize(device)
-    return time.monotonic()
-
-
 class EpisodeReturns:
     """Every env's return and length so far in its episode and, summed on the device until `read()`,
     the returns and lengths of the episodes that ended and the mean reward of each step."""

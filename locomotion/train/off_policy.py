@@ -25,9 +25,10 @@ from locomotion.distributed import any_rank, broadcast_modules, init_process_gro
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import LearnerDiverged, unknown_name
 from locomotion.sim.capture import CapturedStep
+from locomotion.sim.device import device_clock
 from locomotion.train.checkpoint import CheckpointMeta, restore_state, save_atomic
 from locomotion.train.interrupt import Interrupt, Interrupted
-from locomotion.train.logger import EpisodeReturns, RunWriter, device_clock
+from locomotion.train.logger import EpisodeReturns, RunWriter
 
 
 class Means:

@@ -17,9 +17,10 @@ from locomotion.algos.ppo import rsl_rl_cfg
 from locomotion.config import TaskConfig
 from locomotion.distributed import init_process_group, ranks
 from locomotion.sim.capture import CapturedStep
+from locomotion.sim.device import device_clock
 from locomotion.train.checkpoint import checkpoint_meta, restore_state, save_atomic
 from locomotion.train.interrupt import Interrupt
-from locomotion.train.logger import EpisodeReturns, ProgressLogger, RunWriter, device_clock
+from locomotion.train.logger import EpisodeReturns, ProgressLogger, RunWriter
 from locomotion.train.vecenv import RslRlVecEnv
 
 
