@@ -380,6 +380,23 @@ def for_play(config: TaskConfig) -> TaskConfig:
     )
 
 
+def eval_num_envs(task: TaskConfig, requested: int | None) -> int:
+    """The env count of `eval`: `requested`, at least one env per eval command, or by default
+    `envs_per_command` of each."""
+    commands = len(task.eval.commands)
+    if requested is not None and requested < commands:
+        raise UserInputError(
+            f"--num-envs {requested} is fewer than the {commands} eval commands of {task.name!r}"
+        )
+    return requested or commands * task.eval.envs_per_command
+
+
+def check_terrain_grid(task: TaskConfig) -> None:
+    """`eval --terrain-matrix` walks every cell of a terrain grid: the task must have one."""
+    if task.terrain.kind != "grid":
+        raise UserInputError(f"Task {task.name!r} has no terrain grid (terrain.kind = {task.terrain.kind!r})")
+
+
 def save_config(config: TaskConfig, path: Path) -> None:
     """Write the resolved config as JSON (loadable with `config_from_dict`)."""
     write_text_atomic(path, json.dumps(to_dict(config), indent=2) + "\n")

@@ -14,10 +14,9 @@ from typing import Any
 
 import torch
 
-from locomotion.config import TaskConfig, TerrainConfig, for_play
+from locomotion.config import TaskConfig, TerrainConfig, check_terrain_grid, eval_num_envs, for_play
 from locomotion.deploy import command_label, format_table
 from locomotion.env.env import LocomotionEnv, StepResult
-from locomotion.errors import UserInputError
 from locomotion.figures import save_heatmaps
 from locomotion.gait import GaitMetrics
 from locomotion.policy import policy_for
@@ -120,14 +119,8 @@ class EvalReport:
 def eval_env(task: TaskConfig, num_envs: int | None, device: str | None) -> LocomotionEnv:
     """The env of `eval`: fixed seed, no randomization, episodes as long as the evaluation."""
     spec = task.eval
-    if num_envs is not None and num_envs < len(spec.commands):
-        raise UserInputError(
-            f"--num-envs {num_envs} is fewer than the {len(spec.commands)} eval commands of {task.name!r}"
-        )
     cfg = for_play(dataclasses.replace(task, episode_length_s=spec.duration_s + task.policy_dt))
-    return LocomotionEnv(
-        cfg, num_envs or len(spec.commands) * spec.envs_per_command, device=device, seed=spec.seed
-    )
+    return LocomotionEnv(cfg, eval_num_envs(task, num_envs), device=device, seed=spec.seed)
 
 
 def evaluate(env: LocomotionEnv, checkpoint: Path, graph: bool = True) -> EvalReport:
@@ -190,8 +183,7 @@ def terrain_matrix(
     tracking errors.
     """
     spec = task.eval
-    if task.terrain.kind != "grid":
-        raise UserInputError(f"Task {task.name!r} has no terrain grid (terrain.kind = {task.terrain.kind!r})")
+    check_terrain_grid(task)
     cfg = for_play(dataclasses.replace(task, episode_length_s=spec.terrain_duration_s + task.policy_dt))
     per_cell = envs_per_cell or spec.terrain_envs_per_cell
     types = list(dict.fromkeys(column_types(task.terrain)))  # each type once, in grid order

@@ -1,15 +1,19 @@
 """The eval metrics on hand-made steps: the tracking errors' equations, and no error where no step
-was measured."""
+was measured; the checks of an eval request in the Python entry points."""
 
 from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
+import pytest
 import torch
 
-from locomotion.evaluate import TrackingMetrics, json_text
+from locomotion.config import eval_num_envs, load_task
+from locomotion.errors import UserInputError
+from locomotion.evaluate import TrackingMetrics, eval_env, json_text, terrain_matrix
 
 
 def _env(lin_vel, ang_vel, command):
@@ -55,3 +59,13 @@ def test_no_error_is_reported_when_every_robot_fell_in_the_warm_up():
     assert math.isnan(summary["lin_vel_error"]) and math.isnan(summary["yaw_rate_error"])
     assert summary["fall_rate"] == 1.0
     assert json.loads(json_text({"overall": summary}))["overall"]["lin_vel_error"] is None
+
+
+def test_the_python_entry_points_check_the_eval_request_too():
+    task = load_task("go1-flat")
+    with pytest.raises(UserInputError, match="Task 'go1-flat' has no terrain grid"):
+        terrain_matrix(task, Path("unread.pt"), None, "cpu")
+    with pytest.raises(UserInputError, match="--num-envs 8 is fewer than the 9 eval commands"):
+        eval_env(task, 8, "cpu")
+    assert eval_num_envs(task, 9) == 9  # one env per command is enough
+    assert eval_num_envs(task, None) == 9 * 16

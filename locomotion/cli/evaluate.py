@@ -16,6 +16,7 @@ from locomotion.cli.common import (
     chosen_device,
     formatter,
 )
+from locomotion.config import check_terrain_grid, eval_num_envs
 from locomotion.errors import UserInputError
 
 
@@ -82,9 +83,12 @@ def run(args: argparse.Namespace) -> None:
     task, checkpoint = task_and_checkpoint(args.task, args.checkpoint, tuple(args.overrides))
     terrains = {spec: held_out_terrain(task.terrain, spec) for spec in args.terrain}
     if args.terrain_matrix:
+        check_terrain_grid(task)
         out = args.out or Path(f"eval-{task.name}-terrain")
         check_output_dir(out)
     else:
+        if not terrains:  # a held-out terrain takes --num-envs robots each
+            eval_num_envs(task, args.num_envs)
         out = args.json or Path(f"eval-{task.name}{'-held-out' if terrains else ''}.json")
         check_output_file(out, ".json")
     device = chosen_device(args.device)

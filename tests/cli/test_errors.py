@@ -74,11 +74,6 @@ CASES = [
     ("resume without a run", ["train", "--resume", "no/such/run"], "not a run directory"),
     ("zero envs", ["train", "go1-flat", "--num-envs", "0"], "argument --num-envs: must be >= 1, got 0"),
     (
-        "fewer eval envs than commands",
-        ["eval", "go1-flat", "--num-envs", "2", "--device", "cpu"],
-        "--num-envs 2 is fewer than the",
-    ),
-    (
         "--out without --terrain-matrix",
         ["eval", "go1-flat", "--terrain", "slope_up:degrees=25", "--out", "held-out"],
         "--out held-out names the --terrain-matrix folder; this report goes to --json FILE",
@@ -117,6 +112,8 @@ _BAD_INPUT = [
     (["play", "go1-flat", "--checkpoint", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
     (["eval", "go1-flat", "--json", "."], "is a directory; give a file name ending in .json", _HEAVY),
     (["eval", "go1-flat", "--terrain", "stair:step_height=0.1"], "Unknown terrain type 'stair'", _HEAVY),
+    (["eval", "go1-flat", "--num-envs", "2"], "--num-envs 2 is fewer than the 9 eval commands", _HEAVY),
+    (["eval", "go1-flat", "--terrain-matrix"], "Task 'go1-flat' has no terrain grid", _HEAVY),
     (["export", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
     (["bench", "--robot", "nobot"], "Unknown robot 'nobot'", _HEAVY),
     (["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'", _HEAVY),
