@@ -37,7 +37,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         help="model_<i>.pt (default: a run's newest checkpoint, or the task's bundled policy)",
     )
-    add_env_options(p, "envs (default: commands x eval.envs_per_command; with --terrain-matrix: per cell)")
+    add_env_options(
+        p,
+        "envs (default: commands x eval.envs_per_command; with --terrain-matrix: per cell, with "
+        "--terrain: per terrain)",
+    )
     p.add_argument(
         "--json",
         type=Path,
