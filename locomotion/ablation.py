@@ -37,16 +37,14 @@ class Ablation:
         return f"{self.key}={value}"
 
     def task(self, value: str) -> TaskConfig:
-        """The task of the variant `value`: the overrides, then the varied key."""
-        return load_task(self.task_name, (*self.overrides, self.label(value)))
+        return variant_task(self.task_name, self.overrides, self.key, value)
 
     def run_dir(self, value: str, seed: int) -> Path:
         return self.out / "runs" / self.label(value).replace("/", "_") / f"seed_{seed}"
 
     def check(self) -> None:
         """Every variant's key, value and terms, then the finished runs: all before any training."""
-        for value in self.values:
-            check_terms(self.task(value))
+        check_variants(self.task_name, self.overrides, self.key, self.values)
         for value in self.values:
             for seed in range(self.seeds):
                 _check_finished_run(self, self.run_dir(value, seed))
@@ -60,6 +58,17 @@ class Ablation:
             "minutes": self.minutes,
             "num_envs": self.num_envs,
         }
+
+
+def variant_task(task_name: str, overrides: tuple[str, ...], key: str, value: str) -> TaskConfig:
+    """The task of the variant `key=value`: the overrides, then the varied key."""
+    return load_task(task_name, (*overrides, f"{key}={value}"))
+
+
+def check_variants(task_name: str, overrides: tuple[str, ...], key: str, values: tuple[str, ...]) -> None:
+    """Every variant's key, value and terms; unlike the finished runs, needs no device or env count."""
+    for value in values:
+        check_terms(variant_task(task_name, overrides, key, value))
 
 
 def parse_vary(text: str) -> tuple[str, tuple[str, ...]]:

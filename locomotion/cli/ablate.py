@@ -47,10 +47,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from locomotion.ablation import Ablation, parse_vary
+    from locomotion.ablation import Ablation, check_variants, parse_vary
     from locomotion.config import load_task
 
     key, values = parse_vary(args.vary)
+    check_variants(args.task, tuple(args.overrides), key, values)  # before the device's note
     task = load_task(args.task)
     out = args.out or Path("ablations") / task.name / key
     check_output_dir(out)

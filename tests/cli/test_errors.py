@@ -28,67 +28,25 @@ def assert_one_line_error(result, command: str, message: str) -> None:
     assert "Traceback" not in result.stderr and "usage:" not in result.stderr
 
 
+# Bad input, each in a fresh process as a user runs it, so that the exit code is the process's own.
 CASES = [
-    (
-        "unknown task",
-        ["train", "go1-flatt", "--device", "cpu"],
-        "Unknown task 'go1-flatt'. Did you mean 'go1-flat'?",
-    ),
-    (
-        "unknown --set key",
-        ["train", "go1-flat", "--set", "rewards.feet_air_time.wieght=1", "--device", "cpu"],
-        "Unknown parameter 'rewards.feet_air_time.wieght'",
-    ),
-    (
-        "unknown --set section",
-        ["train", "go1-flat", "--set", "comands.heading=true", "--device", "cpu"],
-        "Unknown key 'comands'. Did you mean 'commands'?",
-    ),
     (
         "wrong type",
         ["train", "go1-flat", "--set", "commands.heading=often", "--device", "cpu"],
         "commands.heading: expected true or false, got 'often'",
     ),
     (
-        "missing checkpoint",
-        ["play", "go1-flat", "--checkpoint", "nowhere/model_9.pt", "--device", "cpu"],
-        "Checkpoint not found: nowhere/model_9.pt",
-    ),
-    (
-        "missing checkpoint (eval)",
-        ["eval", "go1-flat", "--checkpoint", "nowhere.pt", "--device", "cpu"],
-        "Checkpoint not found: nowhere.pt",
-    ),
-    ("missing checkpoint (export)", ["export", "nowhere.pt"], "Checkpoint not found: nowhere.pt"),
-    (
         "no CUDA",
         ["bench", "--device", "cuda"],
         "--device cuda was asked for, but no CUDA device is available",
     ),
-    ("malformed CUDA device", ["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'"),
     (
         "unknown algorithm",
         ["train", "go1-flat", "--algo", "dqn", "--device", "cpu"],
         "argument --algo: invalid choice: 'dqn'",
     ),
-    ("resume without a run", ["train", "--resume", "no/such/run"], "not a run directory"),
     ("zero envs", ["train", "go1-flat", "--num-envs", "0"], "argument --num-envs: must be >= 1, got 0"),
-    (
-        "--out without --terrain-matrix",
-        ["eval", "go1-flat", "--terrain", "slope_up:degrees=25", "--out", "held-out"],
-        "--out held-out names the --terrain-matrix folder; this report goes to --json FILE",
-    ),
-    (
-        "--json with --terrain-matrix",
-        ["eval", "go1-flat", "--terrain-matrix", "--json", "matrix.json"],
-        "--json matrix.json: --terrain-matrix writes its CSV, JSON and heatmap to --out FOLDER",
-    ),
     ("port out of range", ["replay", "a.npz", "--port", "70000"], "must be in 0..65535, got 70000"),
-    (
-        "record without .npz",
-        ["play", "go1-flat", "--record", "gait.txt", "--device", "cpu"],
-        "gait.txt: the file name must end in .npz",
-    ),
 ]
 
 
@@ -106,18 +64,43 @@ _HEAVY = ["mujoco_warp", "rsl_rl", "tensordict", "onnx"]
 _BAD_TERM = "rewards.feet_air_time.threshold"
 _BAD_INPUT = [
     (["replay", "nowhere.npz"], "Rollout file not found: nowhere.npz", ["torch", *_HEAVY]),
-    (["train", "go1-flatt"], "Unknown task 'go1-flatt'", ["torch", *_HEAVY]),
-    (["train", "go1-flat", "--set", "comands.heading=true"], "Unknown key 'comands'", ["torch", *_HEAVY]),
-    (["train", "--resume", "nowhere"], "not a run directory", _HEAVY),
-    (["play", "go1-flat", "--checkpoint", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
+    (["train", "go1-flatt"], "Unknown task 'go1-flatt'. Did you mean 'go1-flat'?", ["torch", *_HEAVY]),
+    (
+        ["train", "go1-flat", "--set", "comands.heading=true"],
+        "Unknown key 'comands'. Did you mean 'commands'?",
+        ["torch", *_HEAVY],
+    ),
+    (["train", "--resume", "no/such/run"], "not a run directory", _HEAVY),
+    (
+        ["train", "go1-flat", "--set", "rewards.feet_air_time.wieght=1"],
+        "Unknown parameter 'rewards.feet_air_time.wieght'",
+        _HEAVY,
+    ),
+    (["train", "go1-flat", "--set", f"{_BAD_TERM}=abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
+    (
+        ["play", "go1-flat", "--checkpoint", "nowhere/model_9.pt"],
+        "Checkpoint not found: nowhere/model_9.pt",
+        _HEAVY,
+    ),
+    (["play", "go1-flat", "--record", "gait.txt"], "gait.txt: the file name must end in .npz", _HEAVY),
+    (["eval", "go1-flat", "--checkpoint", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
     (["eval", "go1-flat", "--json", "."], "is a directory; give a file name ending in .json", _HEAVY),
     (["eval", "go1-flat", "--terrain", "stair:step_height=0.1"], "Unknown terrain type 'stair'", _HEAVY),
     (["eval", "go1-flat", "--num-envs", "2"], "--num-envs 2 is fewer than the 9 eval commands", _HEAVY),
     (["eval", "go1-flat", "--terrain-matrix"], "Task 'go1-flat' has no terrain grid", _HEAVY),
+    (
+        ["eval", "go1-flat", "--terrain", "slope_up:degrees=25", "--out", "held-out"],
+        "--out held-out names the --terrain-matrix folder; this report goes to --json FILE",
+        _HEAVY,
+    ),
+    (
+        ["eval", "go1-flat", "--terrain-matrix", "--json", "matrix.json"],
+        "--json matrix.json: --terrain-matrix writes its CSV, JSON and heatmap to --out FOLDER",
+        _HEAVY,
+    ),
     (["export", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
     (["bench", "--robot", "nobot"], "Unknown robot 'nobot'", _HEAVY),
     (["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'", _HEAVY),
-    (["train", "go1-flat", "--set", f"{_BAD_TERM}=abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
     (["ablate", "go1-flat", "--vary", "terain.curriculum=true,false"], "Unknown key 'terain'", _HEAVY),
     (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--set", "comands.x=1"], "key 'comands'", _HEAVY),
     (["ablate", "go1-flat", "--vary", f"{_BAD_TERM}=0.5,abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
@@ -142,8 +125,8 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines() == [f"{' '.join(words)} 2 []" for words, _, _ in _BAD_INPUT]
-    errors = [line for line in result.stderr.splitlines() if ": error: " in line]
-    for (words, message, _), line in zip(_BAD_INPUT, errors, strict=True):
+    # one error line per case and nothing else: no traceback, usage text or warning
+    for (words, message, _), line in zip(_BAD_INPUT, result.stderr.splitlines(), strict=True):
         assert line.startswith(f"locomotion {words[0]}: error: ") and message in line, line
     assert list(tmp_path.iterdir()) == []  # no run dir or report folder was made
 
