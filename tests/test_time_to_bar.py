@@ -2,7 +2,7 @@
 the summary over seeds; its tools' command lines: tools/race_to_bar.py's checks of its arguments and
 tools/metric_series.py's table."""
 
-import subprocess
+import runpy
 import sys
 from pathlib import Path
 
@@ -41,6 +41,16 @@ def test_the_last_checkpoint_is_always_evaluated():
 TOOLS = Path(__file__).parents[1] / "tools"
 
 
+def run_tool(monkeypatch, name: str, *argv: str) -> int:
+    """`python tools/NAME ARGV`, run in this process (its imports are loaded already): the exit code."""
+    monkeypatch.setattr(sys, "argv", [str(TOOLS / name), *argv])
+    try:
+        runpy.run_path(str(TOOLS / name), run_name="__main__")
+    except SystemExit as exit:
+        return exit.code if isinstance(exit.code, int) else 1
+    return 0
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
@@ -50,32 +60,27 @@ TOOLS = Path(__file__).parents[1] / "tools"
         (["no-such-task", "ppo:1"], "no-such-task"),
     ],
 )
-def test_race_to_bar_refuses_bad_input_before_training(argv, message, tmp_path):
+def test_race_to_bar_refuses_bad_input_before_training(argv, message, tmp_path, monkeypatch, capsys):
     a_file = tmp_path / "a_file"
     a_file.write_text("")
     argv = [arg.format(file=a_file) for arg in argv]
     if "--out" not in argv:
         argv += ["--out", str(tmp_path / "race")]
-    result = subprocess.run(
-        [sys.executable, str(TOOLS / "race_to_bar.py"), *argv], capture_output=True, text=True, timeout=120
-    )
-    assert result.returncode == 2 and message in result.stderr.strip().splitlines()[-1], result.stderr
+    assert run_tool(monkeypatch, "race_to_bar.py", *argv) == 2
+    assert message in capsys.readouterr().err.strip().splitlines()[-1]
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["a_file"]  # nothing trained
 
 
-def test_metric_series_tabulates_a_run_and_says_when_it_peaked_and_reached_a_value(tmp_path):
+def test_metric_series_tabulates_a_run_and_says_when_it_peaked_and_reached_a_value(
+    tmp_path, monkeypatch, capsys
+):
     (tmp_path / "config.json").write_text("{}")
     rows = [(0, 0.0, 2.0), (1, 50.0, 0.5), (2, 70.0, 4.0), (3, 130.0, 6.5), (4, 150.0, 6.0)]
     (tmp_path / "metrics.csv").write_text(
         "iteration,wall_time_s,tag,value\n" + "".join(f"{i},{s},level,{v}\n" for i, s, v in rows)
     )
-    result = subprocess.run(
-        [sys.executable, str(TOOLS / "metric_series.py"), str(tmp_path), "level", "--at-least", "6"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert result.returncode == 0, result.stderr
-    lines = result.stdout.splitlines()
+    assert run_tool(monkeypatch, "metric_series.py", str(tmp_path), "level", "--at-least", "6") == 0
+    lines = capsys.readouterr().out.splitlines()
     # a row at the first iteration past each minute (60 s default), and the last
     assert lines[2:5] == ["| 0.00 | 0 | 2.000 |", "| 1.17 | 2 | 4.000 |", "| 2.17 | 3 | 6.500 |"]
     assert lines[5] == "| 2.50 | 4 | 6.000 |"
