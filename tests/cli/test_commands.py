@@ -10,6 +10,7 @@ import onnxruntime
 import torch
 from tensordict import TensorDict
 
+from locomotion.cli import main
 from locomotion.deploy import read_spec
 from locomotion.policy import build_actor
 from locomotion.rollout import Rollout
@@ -136,16 +137,13 @@ def test_bench_with_zero_actions_names_the_device_it_picked():
     assert "Warp CUDA warning" not in result.stderr  # Warp's, on a machine without a CUDA driver
 
 
-def test_play_zero_holds_the_default_pose_and_random_does_not(tmp_path):
+def test_play_zero_holds_the_default_pose_and_random_does_not(tmp_path, capsys):
     joints = {}
-    for policy in ("zero", "random"):
+    for policy in ("zero", "random"):  # in this process: the compiled scene is shared
         out = tmp_path / f"{policy}.npz"
-        result = run_cli(
-            *("play", "go1-flat", "--policy", policy, "--device", "cpu", "--num-envs", "2"),
-            *("--steps", "25", "--record", out),
-        )
-        assert result.returncode == 0, result.stderr
-        assert f"policy {policy}" in result.stdout
+        argv = ["play", "go1-flat", "--policy", policy, "--device", "cpu", "--num-envs", "2"]
+        assert main([*argv, "--steps", "25", "--record", str(out)]) == 0
+        assert f"policy {policy}" in capsys.readouterr().out
         rollout = Rollout.load(out)
         assert rollout.checkpoint == policy
         joints[policy] = rollout.qpos[:, :, 7:]  # [T, R, 12] joint angles
