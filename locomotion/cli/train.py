@@ -111,14 +111,14 @@ def _new_request(args: argparse.Namespace) -> TrainRequest:
 
     check_terms(task)  # before the run dir is made
     logging = _logger_settings(args)
-    device, num_envs = device_and_envs(args)
-    device = rank_device(device)
     run_dir = args.run_dir or _default_run_dir(task.name)
     check_output_dir(run_dir)
     if (run_dir / "config.json").exists():
         raise UserInputError(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
     if any(run_dir.glob("model_*.pt")):
         raise UserInputError(f"{run_dir} already holds checkpoints (model_*.pt); give another --run-dir")
+    device, num_envs = device_and_envs(args)  # its note, once the input is known to be good
+    device = rank_device(device)
     return TrainRequest(
         task,
         run_dir,

@@ -57,13 +57,20 @@ def test_bad_input_is_one_line(case, argv, message):
     assert_one_line_error(run_cli(*argv), argv[0], message)
 
 
-# Bad input to train, play, eval, export, bench, replay and ablate, a part of its error line, and the
-# modules it must not load: a bad name, path, file or term parameter is answered before Warp's
-# kernels, rsl_rl, tensordict and onnx load (about 5 s on CI's machine), and before any folder is made.
+# Bad input to train, play, eval, export, bench, replay, ablate and terrain, a part of its error line,
+# and the modules it must not load: a bad name, path, file, output or term parameter is answered before
+# Warp's kernels, rsl_rl, tensordict and onnx load (about 5 s on CI's machine), and before any folder
+# is made.
 _HEAVY = ["mujoco_warp", "rsl_rl", "tensordict", "onnx"]
 _BAD_TERM = "rewards.feet_air_time.threshold"
+_NOT_A_FOLDER = "a_file is a file, not a directory"  # a_file: an empty file the test makes
 _BAD_INPUT = [
     (["replay", "nowhere.npz"], "Rollout file not found: nowhere.npz", ["torch", *_HEAVY]),
+    (
+        ["replay", "gait.npz", "--html", "."],
+        "is a directory; give a file name ending in .html",
+        ["torch", *_HEAVY],
+    ),
     (["train", "go1-flatt"], "Unknown task 'go1-flatt'. Did you mean 'go1-flat'?", ["torch", *_HEAVY]),
     (
         ["train", "go1-flat", "--set", "comands.heading=true"],
@@ -71,6 +78,7 @@ _BAD_INPUT = [
         ["torch", *_HEAVY],
     ),
     (["train", "--resume", "no/such/run"], "not a run directory", _HEAVY),
+    (["train", "go1-flat", "--run-dir", "a_file"], _NOT_A_FOLDER, _HEAVY),
     (
         ["train", "go1-flat", "--set", "rewards.feet_air_time.wieght=1"],
         "Unknown parameter 'rewards.feet_air_time.wieght'",
@@ -99,11 +107,14 @@ _BAD_INPUT = [
         _HEAVY,
     ),
     (["export", "nowhere.pt"], "Checkpoint not found: nowhere.pt", _HEAVY),
+    (["export", "model_1.pt", "--out", "a_file"], _NOT_A_FOLDER, _HEAVY),
+    (["terrain", "go1-rough", "--png", "a_file/t.png"], _NOT_A_FOLDER, _HEAVY),
     (["bench", "--robot", "nobot"], "Unknown robot 'nobot'", _HEAVY),
     (["bench", "--device", "cuda:abc"], "Unknown device 'cuda:abc'", _HEAVY),
     (["ablate", "go1-flat", "--vary", "terain.curriculum=true,false"], "Unknown key 'terain'", _HEAVY),
     (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--set", "comands.x=1"], "key 'comands'", _HEAVY),
     (["ablate", "go1-flat", "--vary", f"{_BAD_TERM}=0.5,abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
+    (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--out", "a_file"], _NOT_A_FOLDER, _HEAVY),
 ]
 # All in one fresh process, so a module stays loaded once imported: the torch-free cases come first.
 _RUN_IN_ORDER = """
@@ -116,6 +127,7 @@ for words, _, must_not_load in json.loads(sys.argv[1]):
 
 
 def test_bad_input_is_answered_before_the_work_loads(tmp_path):
+    (tmp_path / "a_file").write_text("")
     result = subprocess.run(
         [sys.executable, "-c", _RUN_IN_ORDER, json.dumps(_BAD_INPUT)],
         capture_output=True,
@@ -128,7 +140,7 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     # one error line per case and nothing else: no traceback, usage text or warning
     for (words, message, _), line in zip(_BAD_INPUT, result.stderr.splitlines(), strict=True):
         assert line.startswith(f"locomotion {words[0]}: error: ") and message in line, line
-    assert list(tmp_path.iterdir()) == []  # no run dir or report folder was made
+    assert [path.name for path in tmp_path.iterdir()] == ["a_file"]  # no run dir or report folder was made
 
 
 def test_corrupt_and_foreign_checkpoints(tmp_path):
@@ -159,24 +171,6 @@ def test_an_exported_policy_is_not_taken_for_a_checkpoint(tmp_path):
         archive.writestr("policy/code/__torch__.py", "")
     with pytest.raises(UserInputError, match="is an exported policy, not a training checkpoint"):
         load_checkpoint(older)
-
-
-def test_outputs_that_cannot_be_written_fail_before_any_work(tmp_path):
-    a_file = tmp_path / "a_file"
-    a_file.write_text("")
-    result = run_cli("terrain", "go1-rough", "--png", a_file / "t.png")
-    assert_one_line_error(result, "terrain", "a_file is a file, not a directory")
-    result = run_cli("eval", "go1-flat", "--json", tmp_path, "--device", "cpu")
-    assert_one_line_error(result, "eval", "is a directory; give a file name ending in .json")
-    result = run_cli("train", "go1-flat", "--run-dir", a_file, "--device", "cpu")
-    assert_one_line_error(result, "train", "a_file is a file, not a directory")
-    result = run_cli("export", "model_1.pt", "--out", a_file)
-    assert_one_line_error(result, "export", "a_file is a file, not a directory")
-    result = run_cli("ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--out", a_file, "--device", "cpu")
-    assert_one_line_error(result, "ablate", "a_file is a file, not a directory")
-    result = run_cli("replay", "gait.npz", "--html", tmp_path)
-    assert_one_line_error(result, "replay", "is a directory; give a file name ending in .html")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
 
 
 def test_checkpoints_are_never_overwritten(trained_run, tmp_path):
