@@ -28,6 +28,14 @@ def assert_one_line_error(result, command: str, message: str) -> None:
     assert "Traceback" not in result.stderr and "usage:" not in result.stderr
 
 
+def assert_main_refuses(capsys, *argv, message: str) -> None:
+    """`locomotion ARGV` run in this process (the test's imports are loaded already): exit code 2 and
+    one line on stderr, the error, naming `message`."""
+    assert main([str(arg) for arg in argv]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith(f"locomotion {argv[0]}: error: ") and message in line, line
+
+
 # Bad input, each in a fresh process as a user runs it, so that the exit code is the process's own.
 CASES = [
     (
@@ -143,29 +151,29 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     assert [path.name for path in tmp_path.iterdir()] == ["a_file"]  # no run dir or report folder was made
 
 
-def test_corrupt_and_foreign_checkpoints(tmp_path):
+def test_corrupt_and_foreign_checkpoints(tmp_path, capsys):
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a zip file at all")
-    assert_one_line_error(run_cli("export", corrupt), "export", "is not a readable checkpoint")
+    assert_main_refuses(capsys, "export", corrupt, message="is not a readable checkpoint")
     foreign = tmp_path / "foreign.pt"
     torch.save({"weights": torch.zeros(3)}, foreign)
-    assert_one_line_error(run_cli("export", foreign), "export", "is not a locomotion checkpoint")
+    assert_main_refuses(capsys, "export", foreign, message="is not a locomotion checkpoint")
 
 
-def test_a_pickle_that_runs_code_is_refused(tmp_path):
+def test_a_pickle_that_runs_code_is_refused(tmp_path, capsys):
     evil = tmp_path / "evil.pt"
     marker = tmp_path / "ran"
     torch.save({"actor_state_dict": RunsCode(marker), "meta": {}}, evil)
-    assert_one_line_error(run_cli("export", evil), "export", "is not a readable checkpoint")
+    assert_main_refuses(capsys, "export", evil, message="is not a readable checkpoint")
     assert not marker.exists()
 
 
-def test_an_exported_policy_is_not_taken_for_a_checkpoint(tmp_path):
+def test_an_exported_policy_is_not_taken_for_a_checkpoint(tmp_path, capsys):
     exported = tmp_path / "policy.pt2"
     linear = torch.nn.Linear(2, 2)
     torch.export.save(torch.export.export(linear, (torch.zeros(2, 2),)), exported)
-    result = run_cli("play", "go1-flat", "--checkpoint", exported, "--device", "cpu")
-    assert_one_line_error(result, "play", "is an exported policy, not a training checkpoint")
+    argv = ["play", "go1-flat", "--checkpoint", exported, "--device", "cpu"]
+    assert_main_refuses(capsys, *argv, message="is an exported policy, not a training checkpoint")
     older = tmp_path / "policy.pt"  # a TorchScript export of earlier versions: a zip holding code/
     with zipfile.ZipFile(older, "w") as archive:
         archive.writestr("policy/code/__torch__.py", "")
@@ -173,39 +181,39 @@ def test_an_exported_policy_is_not_taken_for_a_checkpoint(tmp_path):
         load_checkpoint(older)
 
 
-def test_checkpoints_are_never_overwritten(trained_run, tmp_path):
+def test_checkpoints_are_never_overwritten(trained_run, tmp_path, capsys):
     named_like_an_export = tmp_path / "policy.pt2"
     named_like_an_export.write_bytes((trained_run / "model_1.pt").read_bytes())
-    result = run_cli("export", named_like_an_export)
-    assert_one_line_error(result, "export", "export would overwrite its checkpoint")
+    assert_main_refuses(
+        capsys, "export", named_like_an_export, message="export would overwrite its checkpoint"
+    )
     assert named_like_an_export.read_bytes() == (trained_run / "model_1.pt").read_bytes()
 
     holds_checkpoints = tmp_path / "old"
     holds_checkpoints.mkdir()
     (holds_checkpoints / "model_0.pt").write_bytes(b"someone's weights")
-    result = run_cli("train", "go1-flat", "--run-dir", holds_checkpoints, "--device", "cpu")
-    assert_one_line_error(result, "train", "already holds checkpoints (model_*.pt)")
+    argv = ["train", "go1-flat", "--run-dir", holds_checkpoints, "--device", "cpu"]
+    assert_main_refuses(capsys, *argv, message="already holds checkpoints (model_*.pt)")
     assert (holds_checkpoints / "model_0.pt").read_bytes() == b"someone's weights"
 
 
-def test_resuming_a_run_with_a_broken_run_json_is_one_line(trained_run, tmp_path):
+def test_resuming_a_run_with_a_broken_run_json_is_one_line(trained_run, tmp_path, capsys):
     (tmp_path / "config.json").write_bytes((trained_run / "config.json").read_bytes())
     (tmp_path / "run.json").write_text("{not json")
-    result = run_cli("train", "--resume", tmp_path, "--device", "cpu")
-    assert_one_line_error(result, "train", "cannot read its run.json")
-
-
-def test_a_checkpoint_from_another_robot_does_not_load(trained_run):
-    result = run_cli(
-        "play", "g1-flat", "--checkpoint", trained_run / "model_1.pt", "--device", "cpu", "--steps", "1"
+    assert_main_refuses(
+        capsys, "train", "--resume", tmp_path, "--device", "cpu", message="cannot read its run.json"
     )
-    assert_one_line_error(result, "play", "The checkpoint's")
 
 
-def test_training_into_an_existing_run_is_refused(trained_run):
+def test_a_checkpoint_from_another_robot_does_not_load(trained_run, capsys):
+    argv = ["play", "g1-flat", "--checkpoint", trained_run / "model_1.pt", "--device", "cpu", "--steps", "1"]
+    assert_main_refuses(capsys, *argv, message="The checkpoint's")
+
+
+def test_training_into_an_existing_run_is_refused(trained_run, capsys):
     before = sorted(p.name for p in trained_run.iterdir())
-    result = run_cli("train", "go1-flat", "--run-dir", trained_run, "--device", "cpu", "--iterations", "1")
-    assert_one_line_error(result, "train", "already holds a run: continue it with --resume")
+    argv = ["train", "go1-flat", "--run-dir", trained_run, "--device", "cpu", "--iterations", "1"]
+    assert_main_refuses(capsys, *argv, message="already holds a run: continue it with --resume")
     assert sorted(p.name for p in trained_run.iterdir()) == before
 
 
