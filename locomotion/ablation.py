@@ -37,7 +37,7 @@ class Ablation:
         return f"{self.key}={value}"
 
     def task(self, value: str) -> TaskConfig:
-        return variant_task(self.task_name, self.overrides, self.key, value)
+        return _variant_task(self.task_name, self.overrides, self.key, value)
 
     def run_dir(self, value: str, seed: int) -> Path:
         return self.out / "runs" / self.label(value).replace("/", "_") / f"seed_{seed}"
@@ -45,6 +45,10 @@ class Ablation:
     def check(self) -> None:
         """Every variant's key, value and terms, then the finished runs: all before any training."""
         check_variants(self.task_name, self.overrides, self.key, self.values)
+        self.check_finished_runs()
+
+    def check_finished_runs(self) -> None:
+        """Refuse a finished run that its done.json says was trained with other settings."""
         for value in self.values:
             for seed in range(self.seeds):
                 _check_finished_run(self, self.run_dir(value, seed))
@@ -60,7 +64,7 @@ class Ablation:
         }
 
 
-def variant_task(task_name: str, overrides: tuple[str, ...], key: str, value: str) -> TaskConfig:
+def _variant_task(task_name: str, overrides: tuple[str, ...], key: str, value: str) -> TaskConfig:
     """The task of the variant `key=value`: the overrides, then the varied key."""
     return load_task(task_name, (*overrides, f"{key}={value}"))
 
@@ -68,7 +72,7 @@ def variant_task(task_name: str, overrides: tuple[str, ...], key: str, value: st
 def check_variants(task_name: str, overrides: tuple[str, ...], key: str, values: tuple[str, ...]) -> None:
     """Every variant's key, value and terms; unlike the finished runs, needs no device or env count."""
     for value in values:
-        check_terms(variant_task(task_name, overrides, key, value))
+        check_terms(_variant_task(task_name, overrides, key, value))
 
 
 def parse_vary(text: str) -> tuple[str, tuple[str, ...]]:

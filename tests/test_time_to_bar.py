@@ -3,6 +3,7 @@ the summary over seeds; its tools' command lines: tools/race_to_bar.py's checks 
 tools/metric_series.py's table."""
 
 import runpy
+import subprocess
 import sys
 from pathlib import Path
 
@@ -42,12 +43,21 @@ TOOLS = Path(__file__).parents[1] / "tools"
 
 
 def run_tool(monkeypatch, name: str, *argv: str) -> int:
-    """`python tools/NAME ARGV`, run in this process (its imports are loaded already): the exit code."""
+    """`python tools/NAME ARGV`, run in this process (its imports are loaded already): the exit code,
+    as the interpreter makes it of a SystemExit. Starting a subprocess (a training run) fails the test."""
+
+    def no_subprocess(*args, **kwargs):
+        raise AssertionError(f"{name} started {args[0]}")
+
     monkeypatch.setattr(sys, "argv", [str(TOOLS / name), *argv])
+    monkeypatch.setattr(subprocess, "run", no_subprocess)
     try:
         runpy.run_path(str(TOOLS / name), run_name="__main__")
-    except SystemExit as exit:
-        return exit.code if isinstance(exit.code, int) else 1
+    except SystemExit as exit_:
+        if exit_.code is None or isinstance(exit_.code, int):
+            return exit_.code or 0
+        print(exit_.code, file=sys.stderr)
+        return 1
     return 0
 
 

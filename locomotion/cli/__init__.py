@@ -1,8 +1,8 @@
 """The `locomotion` command. Each subcommand lives in its own module here and registers its parser.
 
 Errors from bad input are one line (no traceback unless --debug) and exit with code 2. train, play,
-eval, export, bench, replay and ablate check their input before they import Warp's kernels, rsl_rl
-or onnx (about 5 s on a 2-core machine), so bad input is answered without that wait.
+eval, export, bench, replay, ablate and terrain check their input before they import Warp's kernels,
+rsl_rl or onnx (about 5 s on a 2-core machine), so bad input is answered without that wait.
 A closed stdout pipe (`locomotion list | head`) ends the command quietly, with the exit code of
 SIGPIPE.
 """

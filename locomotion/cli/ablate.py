@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> None:
         overrides=tuple(args.overrides),
         algo=args.algo,
     )
-    ablation.check()  # run_ablation checks too; here, before its imports
+    ablation.check_finished_runs()  # their settings hold the env count: so after the device
     # heavy: once the input is checked (locomotion/cli/__init__.py)
     from locomotion.ablate import run_ablation
     from locomotion.train.interrupt import Interrupted

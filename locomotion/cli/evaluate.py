@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> None:
         check_output_dir(out)
     else:
         if not terrains:  # a held-out terrain takes --num-envs robots each
-            eval_num_envs(task, args.num_envs)
+            eval_num_envs(task, args.num_envs)  # raises now if too few, not after the imports
         out = args.json or Path(f"eval-{task.name}{'-held-out' if terrains else ''}.json")
         check_output_file(out, ".json")
     device = chosen_device(args.device)

@@ -117,7 +117,7 @@ def _new_request(args: argparse.Namespace) -> TrainRequest:
         raise UserInputError(f"{run_dir} already holds a run: continue it with --resume {run_dir}")
     if any(run_dir.glob("model_*.pt")):
         raise UserInputError(f"{run_dir} already holds checkpoints (model_*.pt); give another --run-dir")
-    device, num_envs = device_and_envs(args)  # its note, once the input is known to be good
+    device, num_envs = device_and_envs(args)  # its note after every check that needs no device
     device = rank_device(device)
     return TrainRequest(
         task,

@@ -1,4 +1,5 @@
-"""Choosing the compute device. Asking for CUDA where there is none is an error, never a fallback."""
+"""Choosing the compute device, and a clock that waits for it. Asking for CUDA where there is none is an
+error, never a fallback."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""train, play --record, eval and export, run as a user runs them, checked by what they wrote."""
+"""train, play --record, eval and export, run as a user runs them, checked by what they wrote; play's
+zero and random policies in this process, checked by the poses they recorded."""
 
 from __future__ import annotations
 
@@ -139,7 +140,7 @@ def test_bench_with_zero_actions_names_the_device_it_picked():
 
 def test_play_zero_holds_the_default_pose_and_random_does_not(tmp_path, capsys):
     joints = {}
-    for policy in ("zero", "random"):  # in this process: the compiled scene is shared
+    for policy in ("zero", "random"):  # in this process: Warp's kernels are loaded already
         out = tmp_path / f"{policy}.npz"
         argv = ["play", "go1-flat", "--policy", policy, "--device", "cpu", "--num-envs", "2"]
         assert main([*argv, "--steps", "25", "--record", str(out)]) == 0

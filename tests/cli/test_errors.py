@@ -28,15 +28,18 @@ def assert_one_line_error(result, command: str, message: str) -> None:
     assert "Traceback" not in result.stderr and "usage:" not in result.stderr
 
 
-def assert_main_refuses(capsys, *argv, message: str) -> None:
+def assert_main_error(capsys, argv: list, message: str) -> None:
     """`locomotion ARGV` run in this process (the test's imports are loaded already): exit code 2 and
     one line on stderr, the error, naming `message`."""
     assert main([str(arg) for arg in argv]) == 2
-    (line,) = capsys.readouterr().err.splitlines()
-    assert line.startswith(f"locomotion {argv[0]}: error: ") and message in line, line
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"locomotion {argv[0]}: error: "), lines
+    assert message in lines[0], lines
 
 
-# Bad input, each in a fresh process as a user runs it, so that the exit code is the process's own.
+# Bad input, each in a fresh process as a user runs it, so the exit code checked is the process's own:
+# through argparse's SystemExit (algorithm, env count, port) and through our errors (a --set value's
+# type, no CUDA). The lists below run in one process.
 CASES = [
     (
         "wrong type",
@@ -154,17 +157,17 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
 def test_corrupt_and_foreign_checkpoints(tmp_path, capsys):
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a zip file at all")
-    assert_main_refuses(capsys, "export", corrupt, message="is not a readable checkpoint")
+    assert_main_error(capsys, ["export", corrupt], "is not a readable checkpoint")
     foreign = tmp_path / "foreign.pt"
     torch.save({"weights": torch.zeros(3)}, foreign)
-    assert_main_refuses(capsys, "export", foreign, message="is not a locomotion checkpoint")
+    assert_main_error(capsys, ["export", foreign], "is not a locomotion checkpoint")
 
 
 def test_a_pickle_that_runs_code_is_refused(tmp_path, capsys):
     evil = tmp_path / "evil.pt"
     marker = tmp_path / "ran"
     torch.save({"actor_state_dict": RunsCode(marker), "meta": {}}, evil)
-    assert_main_refuses(capsys, "export", evil, message="is not a readable checkpoint")
+    assert_main_error(capsys, ["export", evil], "is not a readable checkpoint")
     assert not marker.exists()
 
 
@@ -173,7 +176,7 @@ def test_an_exported_policy_is_not_taken_for_a_checkpoint(tmp_path, capsys):
     linear = torch.nn.Linear(2, 2)
     torch.export.save(torch.export.export(linear, (torch.zeros(2, 2),)), exported)
     argv = ["play", "go1-flat", "--checkpoint", exported, "--device", "cpu"]
-    assert_main_refuses(capsys, *argv, message="is an exported policy, not a training checkpoint")
+    assert_main_error(capsys, argv, "is an exported policy, not a training checkpoint")
     older = tmp_path / "policy.pt"  # a TorchScript export of earlier versions: a zip holding code/
     with zipfile.ZipFile(older, "w") as archive:
         archive.writestr("policy/code/__torch__.py", "")
@@ -184,36 +187,32 @@ def test_an_exported_policy_is_not_taken_for_a_checkpoint(tmp_path, capsys):
 def test_checkpoints_are_never_overwritten(trained_run, tmp_path, capsys):
     named_like_an_export = tmp_path / "policy.pt2"
     named_like_an_export.write_bytes((trained_run / "model_1.pt").read_bytes())
-    assert_main_refuses(
-        capsys, "export", named_like_an_export, message="export would overwrite its checkpoint"
-    )
+    assert_main_error(capsys, ["export", named_like_an_export], "export would overwrite its checkpoint")
     assert named_like_an_export.read_bytes() == (trained_run / "model_1.pt").read_bytes()
 
     holds_checkpoints = tmp_path / "old"
     holds_checkpoints.mkdir()
     (holds_checkpoints / "model_0.pt").write_bytes(b"someone's weights")
     argv = ["train", "go1-flat", "--run-dir", holds_checkpoints, "--device", "cpu"]
-    assert_main_refuses(capsys, *argv, message="already holds checkpoints (model_*.pt)")
+    assert_main_error(capsys, argv, "already holds checkpoints (model_*.pt)")
     assert (holds_checkpoints / "model_0.pt").read_bytes() == b"someone's weights"
 
 
 def test_resuming_a_run_with_a_broken_run_json_is_one_line(trained_run, tmp_path, capsys):
     (tmp_path / "config.json").write_bytes((trained_run / "config.json").read_bytes())
     (tmp_path / "run.json").write_text("{not json")
-    assert_main_refuses(
-        capsys, "train", "--resume", tmp_path, "--device", "cpu", message="cannot read its run.json"
-    )
+    assert_main_error(capsys, ["train", "--resume", tmp_path, "--device", "cpu"], "cannot read its run.json")
 
 
 def test_a_checkpoint_from_another_robot_does_not_load(trained_run, capsys):
     argv = ["play", "g1-flat", "--checkpoint", trained_run / "model_1.pt", "--device", "cpu", "--steps", "1"]
-    assert_main_refuses(capsys, *argv, message="The checkpoint's")
+    assert_main_error(capsys, argv, "The checkpoint's")
 
 
 def test_training_into_an_existing_run_is_refused(trained_run, capsys):
     before = sorted(p.name for p in trained_run.iterdir())
     argv = ["train", "go1-flat", "--run-dir", trained_run, "--device", "cpu", "--iterations", "1"]
-    assert_main_refuses(capsys, *argv, message="already holds a run: continue it with --resume")
+    assert_main_error(capsys, argv, "already holds a run: continue it with --resume")
     assert sorted(p.name for p in trained_run.iterdir()) == before
 
 
@@ -282,15 +281,6 @@ def test_list_shows_tasks_and_robots():
     assert (
         "go1-flat" in result.stdout and "g1-flat" in result.stdout and "12 actuated joints" in result.stdout
     )
-
-
-def assert_main_error(capsys, argv: list[str], message: str, code: int = 2) -> None:
-    """`locomotion ARGV` run in this process: exit `code` and one line of error holding `message`."""
-    assert main(argv) == code
-    errors = [
-        line for line in capsys.readouterr().err.splitlines() if line.startswith(f"locomotion {argv[0]}:")
-    ]
-    assert len(errors) == 1 and message in errors[0], errors
 
 
 BAD_VALUES = [
