@@ -74,7 +74,8 @@ def test_bad_input_is_one_line(case, argv, message):
 # is made.
 _HEAVY = ["mujoco_warp", "rsl_rl", "tensordict", "onnx"]
 _BAD_TERM = "rewards.feet_air_time.threshold"
-_NOT_A_FOLDER = "a_file is a file, not a directory"  # a_file: an empty file the test makes
+# the test makes a_file, an empty file, and a_run, a folder with a config.json
+_NOT_A_FOLDER = "a_file is a file, not a directory"
 _BAD_INPUT = [
     (["replay", "nowhere.npz"], "Rollout file not found: nowhere.npz", ["torch", *_HEAVY]),
     (
@@ -90,6 +91,7 @@ _BAD_INPUT = [
     ),
     (["train", "--resume", "no/such/run"], "not a run directory", _HEAVY),
     (["train", "go1-flat", "--run-dir", "a_file"], _NOT_A_FOLDER, _HEAVY),
+    (["train", "go1-flat", "--run-dir", "a_run"], "a_run already holds a run", _HEAVY),
     (
         ["train", "go1-flat", "--set", "rewards.feet_air_time.wieght=1"],
         "Unknown parameter 'rewards.feet_air_time.wieght'",
@@ -139,6 +141,8 @@ for words, _, must_not_load in json.loads(sys.argv[1]):
 
 def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     (tmp_path / "a_file").write_text("")
+    (tmp_path / "a_run").mkdir()
+    (tmp_path / "a_run" / "config.json").write_text("{}")
     result = subprocess.run(
         [sys.executable, "-c", _RUN_IN_ORDER, json.dumps(_BAD_INPUT)],
         capture_output=True,
@@ -151,7 +155,8 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     # one error line per case and nothing else: no traceback, usage text or warning
     for (words, message, _), line in zip(_BAD_INPUT, result.stderr.splitlines(), strict=True):
         assert line.startswith(f"locomotion {words[0]}: error: ") and message in line, line
-    assert [path.name for path in tmp_path.iterdir()] == ["a_file"]  # no run dir or report folder was made
+    # no run dir or report folder was made, nothing was written into a_run
+    assert sorted(path.name for path in tmp_path.rglob("*")) == ["a_file", "a_run", "config.json"]
 
 
 def test_corrupt_and_foreign_checkpoints(tmp_path, capsys):
