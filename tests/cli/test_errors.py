@@ -156,7 +156,9 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     for (words, message, _), line in zip(_BAD_INPUT, result.stderr.splitlines(), strict=True):
         assert line.startswith(f"locomotion {words[0]}: error: ") and message in line, line
     # no run dir or report folder was made, nothing was written into a_run
-    assert sorted(path.name for path in tmp_path.rglob("*")) == ["a_file", "a_run", "config.json"]
+    made = sorted(path.relative_to(tmp_path).as_posix() for path in tmp_path.rglob("*"))
+    assert made == ["a_file", "a_run", "a_run/config.json"]
+    assert (tmp_path / "a_run" / "config.json").read_text() == "{}"
 
 
 def test_corrupt_and_foreign_checkpoints(tmp_path, capsys):
