@@ -74,7 +74,7 @@ def test_bad_input_is_one_line(case, argv, message):
 # is made.
 _HEAVY = ["mujoco_warp", "rsl_rl", "tensordict", "onnx"]
 _BAD_TERM = "rewards.feet_air_time.threshold"
-# the test makes a_file, an empty file, and a_run, a folder with a config.json
+# the test makes a_file, an empty file, a_run, a folder with a config.json, and old, one with a model_0.pt
 _NOT_A_FOLDER = "a_file is a file, not a directory"
 _BAD_INPUT = [
     (["replay", "nowhere.npz"], "Rollout file not found: nowhere.npz", ["torch", *_HEAVY]),
@@ -92,6 +92,7 @@ _BAD_INPUT = [
     (["train", "--resume", "no/such/run"], "not a run directory", _HEAVY),
     (["train", "go1-flat", "--run-dir", "a_file"], _NOT_A_FOLDER, _HEAVY),
     (["train", "go1-flat", "--run-dir", "a_run"], "a_run already holds a run", _HEAVY),
+    (["train", "go1-flat", "--run-dir", "old"], "old already holds checkpoints (model_*.pt)", _HEAVY),
     (
         ["train", "go1-flat", "--set", "rewards.feet_air_time.wieght=1"],
         "Unknown parameter 'rewards.feet_air_time.wieght'",
@@ -143,6 +144,8 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     (tmp_path / "a_file").write_text("")
     (tmp_path / "a_run").mkdir()
     (tmp_path / "a_run" / "config.json").write_text("{}")
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "model_0.pt").write_text("someone's weights")
     result = subprocess.run(
         [sys.executable, "-c", _RUN_IN_ORDER, json.dumps(_BAD_INPUT)],
         capture_output=True,
@@ -155,10 +158,11 @@ def test_bad_input_is_answered_before_the_work_loads(tmp_path):
     # one error line per case and nothing else: no traceback, usage text or warning
     for (words, message, _), line in zip(_BAD_INPUT, result.stderr.splitlines(), strict=True):
         assert line.startswith(f"locomotion {words[0]}: error: ") and message in line, line
-    # no run dir or report folder was made, nothing was written into a_run
+    # no run dir or report folder was made, nothing was written into a_run or old
     made = sorted(path.relative_to(tmp_path).as_posix() for path in tmp_path.rglob("*"))
-    assert made == ["a_file", "a_run", "a_run/config.json"]
+    assert made == ["a_file", "a_run", "a_run/config.json", "old", "old/model_0.pt"]
     assert (tmp_path / "a_run" / "config.json").read_text() == "{}"
+    assert (tmp_path / "old" / "model_0.pt").read_text() == "someone's weights"
 
 
 def test_corrupt_and_foreign_checkpoints(tmp_path, capsys):
@@ -196,13 +200,6 @@ def test_checkpoints_are_never_overwritten(trained_run, tmp_path, capsys):
     named_like_an_export.write_bytes((trained_run / "model_1.pt").read_bytes())
     assert_main_error(capsys, ["export", named_like_an_export], "export would overwrite its checkpoint")
     assert named_like_an_export.read_bytes() == (trained_run / "model_1.pt").read_bytes()
-
-    holds_checkpoints = tmp_path / "old"
-    holds_checkpoints.mkdir()
-    (holds_checkpoints / "model_0.pt").write_bytes(b"someone's weights")
-    argv = ["train", "go1-flat", "--run-dir", holds_checkpoints, "--device", "cpu"]
-    assert_main_error(capsys, argv, "already holds checkpoints (model_*.pt)")
-    assert (holds_checkpoints / "model_0.pt").read_bytes() == b"someone's weights"
 
 
 def test_resuming_a_run_with_a_broken_run_json_is_one_line(trained_run, tmp_path, capsys):
