@@ -65,8 +65,10 @@ class LocomotionVectorEnv(VectorEnv):
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict]:
         result = self.env.step(torch.as_tensor(actions, dtype=torch.float32, device=self.device))
-        outputs = (result.obs["policy"], result.reward, result.terminated, result.truncated)
-        return (*(self._out(x) for x in outputs), self._info(result.obs))
+        obs, reward, terminated, truncated = (
+            self._out(x) for x in (result.obs["policy"], result.reward, result.terminated, result.truncated)
+        )
+        return obs, reward, terminated, truncated, self._info(result.obs)
 
     def _out(self, x: torch.Tensor) -> Any:
         return x.cpu().numpy() if self.arrays == "numpy" else x
