@@ -22,11 +22,13 @@ The tensors it returns are the graphs' own and are overwritten by the next repla
 
 from __future__ import annotations
 
+import contextlib
 import contextvars
 from collections.abc import Callable, Sequence
 from typing import Generic, TypeVar, cast
 
 import torch
+import warp as wp
 
 from locomotion.errors import UserInputError
 
@@ -67,6 +69,7 @@ class CapturedStep(Generic[Out]):
         self._out: Out | None = None
         if self.enabled:
             self._stream = torch.cuda.Stream(device)
+            self._warp_stream = wp.stream_from_torch(self._stream)
 
     @property
     def captured(self) -> bool:
@@ -113,6 +116,8 @@ class CapturedStep(Generic[Out]):
             self._out = self._fn()
             self._end_torch_graph()
         except RuntimeError as e:
+            self._abandon_torch_graph()
+            self._launches = None
             first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise UserInputError(
                 f"This step cannot be captured as a CUDA graph ({first_line}); run it with --eager"
@@ -128,8 +133,19 @@ class CapturedStep(Generic[Out]):
             if register is not None:
                 register(generator)
         self._graph.capture_begin(pool=self._pool, capture_error_mode="thread_local")
+        # Warp frees memory at once (a capture-breaking call) unless it knows of a capture on the
+        # device; told of this one, it defers the frees until no capture is open
+        wp.capture_begin(stream=self._warp_stream, external=True)
 
     def _end_torch_graph(self) -> None:
+        wp.capture_end(stream=self._warp_stream)
         self._graph.capture_end()
         assert self._launches is not None
         self._launches.append(self._graph.replay)
+
+    def _abandon_torch_graph(self) -> None:
+        """End the captures that a failed recording left open (if any), so the stream works again."""
+        with contextlib.suppress(RuntimeError):
+            wp.capture_end(stream=self._warp_stream)
+        with contextlib.suppress(RuntimeError):
+            self._graph.capture_end()
