@@ -22,10 +22,14 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from torch.profiler import ProfilerActivity, profile
 
-from locomotion.algos.ppo import rsl_rl_cfg
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.train.vecenv import RslRlVecEnv
+
+try:
+    from locomotion.algos.ppo import rsl_rl_cfg
+except ModuleNotFoundError:  # checkouts from before the algos package, 6584057 among them
+    from locomotion.train.ppo import rsl_rl_cfg  # type: ignore[no-redef]
 
 
 def main() -> None:
