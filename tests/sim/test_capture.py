@@ -11,6 +11,7 @@ import torch
 import warp as wp
 
 from locomotion.env.env import LocomotionEnv
+from locomotion.errors import UserInputError
 from locomotion.sim.capture import CapturedStep
 from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
@@ -27,6 +28,17 @@ def test_on_the_cpu_every_call_is_eager():
     for _ in range(4):
         step()
     assert len(calls) == 4 and not step.captured
+
+
+@cuda
+def test_a_step_that_cannot_be_captured_says_so_and_leaves_the_device_usable():
+    x = torch.ones(4, device="cuda")
+    step = CapturedStep(lambda: x.sum().item(), "cuda", warmup=0)  # a host read: not capturable
+    with pytest.raises(UserInputError, match="cannot be captured as a CUDA graph"):
+        step()
+    assert not step.captured
+    assert (x + 1).sum().item() == 8  # torch's stream is capturing no more
+    assert not wp.get_device("cuda").is_capturing  # nor does Warp think so (it would defer frees)
 
 
 def _tensors(obj, path="", seen=None):
