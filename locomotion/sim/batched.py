@@ -17,7 +17,7 @@ import torch
 import warp as wp
 
 from locomotion.errors import UserInputError
-from locomotion.sim.capture import recording
+from locomotion.sim.capture import recording, warp_stream
 from locomotion.sim.device import resolve_device
 from locomotion.sim.kernels import set_state
 from locomotion.sim.scene import Scene
@@ -95,7 +95,6 @@ class BatchedSim:
             self._reset_qvel = wp.zeros((num_worlds, mjm.nv), dtype=float)
         self._make_views()
         self._cuda = self.device.startswith("cuda")
-        self._warp_streams: dict[int, wp.Stream] = {}  # torch's streams, as Warp streams
         self._step_graph = self._capture(self._substeps) if graph else None
         self._reset_graph = self._capture(self._masked_reset) if graph else None
         home = torch.as_tensor(scene.home_qpos, dtype=torch.float32, device=self.device)
@@ -195,19 +194,12 @@ class BatchedSim:
                 else:
                     wp.capture_launch(graph)
                 return
-            stream = self._torch_stream()
+            stream = warp_stream(torch.cuda.current_stream(self.device))
             with wp.ScopedStream(stream, sync_enter=False):
                 if graph is None:
                     fn()
                 else:
                     wp.capture_launch(graph, stream=stream)
-
-    def _torch_stream(self) -> wp.Stream:
-        """Torch's current CUDA stream as a Warp stream (wrapped once per stream)."""
-        current = torch.cuda.current_stream(self.device)
-        if current.cuda_stream not in self._warp_streams:
-            self._warp_streams[current.cuda_stream] = wp.stream_from_torch(current)
-        return self._warp_streams[current.cuda_stream]
 
 
 def buffer_sizes(mjm: mujoco.MjModel, model: mjw.Model) -> tuple[int, int]:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import gc
 from collections.abc import Callable, Sequence
 from typing import Generic, TypeVar, cast
 
@@ -38,9 +39,20 @@ T = TypeVar("T")
 _recording: contextvars.ContextVar[CapturedStep | None] = contextvars.ContextVar("recording", default=None)
 
 
+_warp_streams: dict[int, wp.Stream] = {}
+
+
 def recording() -> CapturedStep | None:
     """The CapturedStep recording right now, if any (the simulator hands it its Warp launches)."""
     return _recording.get()
+
+
+def warp_stream(stream: torch.cuda.Stream) -> wp.Stream:
+    """Torch's `stream` as a Warp stream, one wrapper per stream for the whole process: freeing any
+    wrapper makes Warp forget its stream, and torch's pool hands the same streams out again."""
+    if stream.cuda_stream not in _warp_streams:
+        _warp_streams[stream.cuda_stream] = wp.stream_from_torch(stream)
+    return _warp_streams[stream.cuda_stream]
 
 
 class CapturedStep(Generic[Out]):
@@ -69,7 +81,7 @@ class CapturedStep(Generic[Out]):
         self._out: Out | None = None
         if self.enabled:
             self._stream = torch.cuda.Stream(device)
-            self._warp_stream = wp.stream_from_torch(self._stream)
+            self._warp_stream = warp_stream(self._stream)
 
     @property
     def captured(self) -> bool:
@@ -110,20 +122,28 @@ class CapturedStep(Generic[Out]):
         self._launches = []
         self._pool = torch.cuda.graph_pool_handle()  # shared: the graphs replay in recorded order
         torch.cuda.synchronize(self._device)
+        # no garbage collection inside the capture: freeing a graph or memory there breaks it
+        gc.collect()
+        gc_was_enabled = gc.isenabled()
+        gc.disable()
         token = _recording.set(self)
         try:
             self._begin_torch_graph()
             self._out = self._fn()
             self._end_torch_graph()
-        except RuntimeError as e:
+        except BaseException as e:
             self._abandon_torch_graph()
             self._launches = None
+            if not isinstance(e, RuntimeError):
+                raise
             first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise UserInputError(
                 f"This step cannot be captured as a CUDA graph ({first_line}); run it with --eager"
             ) from e
         finally:
             _recording.reset(token)
+            if gc_was_enabled:
+                gc.enable()
 
     def _begin_torch_graph(self) -> None:
         self._graph = torch.cuda.CUDAGraph()
@@ -133,9 +153,9 @@ class CapturedStep(Generic[Out]):
             if register is not None:
                 register(generator)
         self._graph.capture_begin(pool=self._pool, capture_error_mode="thread_local")
-        # Warp frees memory at once (a capture-breaking call) unless it knows of a capture on the
-        # device; told of this one, it defers the frees until no capture is open
-        wp.capture_begin(stream=self._warp_stream, external=True)
+        # Warp frees memory and destroys graphs at once (calls a capture forbids) unless it knows
+        # of an open capture; told of this one, it queues them until its next device synchronize
+        wp.capture_begin(stream=self._warp_stream, external=True, capture_mode=wp.CaptureMode.THREAD_LOCAL)
 
     def _end_torch_graph(self) -> None:
         wp.capture_end(stream=self._warp_stream)
