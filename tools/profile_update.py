@@ -28,8 +28,12 @@ from locomotion.train.vecenv import RslRlVecEnv
 
 try:
     from locomotion.algos.ppo import rsl_rl_cfg
-except ModuleNotFoundError:  # checkouts from before the algos package, 6584057 among them
+except ModuleNotFoundError:  # checkouts from before it moved to locomotion.algos.ppo, 6584057 among them
     from locomotion.train.ppo import rsl_rl_cfg  # type: ignore[no-redef]
+
+
+# the host calls that launch a CUDA kernel (the profiler's GPU events also count copies and memsets)
+KERNEL_LAUNCHES = {"cudaLaunchKernel", "cudaLaunchKernelExC", "cuLaunchKernel", "cuLaunchKernelEx"}
 
 
 def main() -> None:
@@ -77,7 +81,7 @@ def main() -> None:
         alg.update()
         torch.cuda.synchronize()
     averages = prof.key_averages()
-    kernels = sum(a.count for a in averages if a.device_type == torch.autograd.DeviceType.CUDA)
+    kernels = sum(a.count for a in averages if a.key in KERNEL_LAUNCHES)
     print(averages.table(sort_by="self_cpu_time_total", row_limit=args.rows))
     print(averages.table(sort_by="self_device_time_total", row_limit=args.rows))
     collection, update = (statistics.median(t) for t in zip(*times, strict=True))
