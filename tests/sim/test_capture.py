@@ -31,14 +31,28 @@ def test_on_the_cpu_every_call_is_eager():
 
 
 @cuda
-def test_a_step_that_cannot_be_captured_says_so_and_leaves_the_device_usable():
+def test_a_step_that_cannot_be_captured_says_so_and_ends_its_captures():
     x = torch.ones(4, device="cuda")
     step = CapturedStep(lambda: x.sum().item(), "cuda", warmup=0)  # a host read: not capturable
     with pytest.raises(UserInputError, match="cannot be captured as a CUDA graph"):
         step()
     assert not step.captured
-    assert (x + 1).sum().item() == 8  # torch's stream is capturing no more
-    assert not wp.get_device("cuda").is_capturing  # nor does Warp think so (it would defer frees)
+    torch.cuda.synchronize()  # forbidden while a capture is open
+    assert not wp.get_device("cuda").is_capturing  # nor does Warp think one is (it would defer frees)
+
+
+@cuda
+def test_warp_memory_freed_while_recording_does_not_break_the_capture():
+    x = torch.ones(4, device="cuda")
+    doomed = [wp.zeros(1024, device="cuda")]
+
+    def step_that_frees():
+        doomed.clear()  # Warp frees the array here, in the middle of the capture
+        return x * 2
+
+    step = CapturedStep(step_that_frees, "cuda", warmup=0)
+    assert torch.equal(step(), 2 * x) and step.captured
+    assert torch.equal(step(), 2 * x)  # and replays
 
 
 def _tensors(obj, path="", seen=None):
