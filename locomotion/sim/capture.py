@@ -39,7 +39,7 @@ T = TypeVar("T")
 _recording: contextvars.ContextVar[CapturedStep | None] = contextvars.ContextVar("recording", default=None)
 
 
-_warp_streams: dict[int, wp.Stream] = {}
+_warp_streams: dict[tuple[torch.device, int], wp.Stream] = {}
 
 
 def recording() -> CapturedStep | None:
@@ -50,9 +50,10 @@ def recording() -> CapturedStep | None:
 def warp_stream(stream: torch.cuda.Stream) -> wp.Stream:
     """Torch's `stream` as a Warp stream, one wrapper per stream for the whole process: freeing any
     wrapper makes Warp forget its stream, and torch's pool hands the same streams out again."""
-    if stream.cuda_stream not in _warp_streams:
-        _warp_streams[stream.cuda_stream] = wp.stream_from_torch(stream)
-    return _warp_streams[stream.cuda_stream]
+    key = (stream.device, stream.cuda_stream)  # by device too: every default stream's handle is 0
+    if key not in _warp_streams:
+        _warp_streams[key] = wp.stream_from_torch(stream)
+    return _warp_streams[key]
 
 
 class CapturedStep(Generic[Out]):
@@ -125,9 +126,9 @@ class CapturedStep(Generic[Out]):
         # no garbage collection inside the capture: freeing a graph or memory there breaks it
         gc.collect()
         gc_was_enabled = gc.isenabled()
-        gc.disable()
         token = _recording.set(self)
         try:
+            gc.disable()
             self._begin_torch_graph()
             self._out = self._fn()
             self._end_torch_graph()
@@ -144,6 +145,7 @@ class CapturedStep(Generic[Out]):
             _recording.reset(token)
             if gc_was_enabled:
                 gc.enable()
+        wp.synchronize_device(self._device)  # Warp releases what it queued during the recording
 
     def _begin_torch_graph(self) -> None:
         self._graph = torch.cuda.CUDAGraph()
