@@ -5,6 +5,7 @@ replay semantics are checked exactly by tests/env/test_graph_safety.py.)"""
 from __future__ import annotations
 
 import dataclasses
+import gc
 
 import pytest
 import torch
@@ -12,7 +13,7 @@ import warp as wp
 
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
-from locomotion.sim.capture import CapturedStep
+from locomotion.sim.capture import CapturedStep, warp_stream
 from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
 from tests.env.test_graph_safety import busy
@@ -39,6 +40,28 @@ def test_a_step_that_cannot_be_captured_says_so_and_ends_its_captures():
     assert not step.captured
     torch.cuda.synchronize()  # forbidden while a capture is open
     assert not wp.get_device("cuda").is_capturing  # nor does Warp think one is (it would defer frees)
+
+
+@cuda
+def test_any_error_while_recording_ends_the_captures_and_is_raised_as_it_was():
+    gc_enabled = []
+
+    def step_that_fails():
+        gc_enabled.append(gc.isenabled())
+        raise ValueError("bad setting")
+
+    step = CapturedStep(step_that_fails, "cuda", warmup=0)
+    with pytest.raises(ValueError, match="bad setting"):
+        step()
+    assert gc_enabled == [False] and gc.isenabled()  # no collection inside the capture, and back on
+    torch.cuda.synchronize()
+    assert not step.captured and not wp.get_device("cuda").is_capturing
+
+
+@cuda
+def test_a_torch_stream_has_one_warp_wrapper():
+    stream = torch.cuda.Stream()
+    assert warp_stream(stream) is warp_stream(stream)
 
 
 @cuda
