@@ -209,6 +209,8 @@ class PPOConfig:
     max_grad_norm: Annotated[float, POSITIVE] = 1.0
     schedule: Literal["adaptive", "fixed"] = "adaptive"
     compile: bool = False  # torch.compile the actor and critic (rsl_rl's option; slow to start)
+    # on CUDA, replay the update's mini-batch steps from a CUDA graph (with the rollout's; --eager: neither)
+    update_graph: bool = True
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,11 @@
 """Where PPO's time goes: collection and update seconds per iteration, and a torch.profiler table of
 one update, for a task at a given env count (CUDA).
 
-    python tools/profile_update.py go1-flat [--num-envs 4096] [--iterations 5] [--rows 40]
+    python tools/profile_update.py go1-flat [--num-envs 4096] [--iterations 5] [--rows 40] [--graph]
     PYTHONPATH=BASELINE python tools/profile_update.py go1-flat    # the same for another checkout
 
+`--graph` replays the update's mini-batch steps from a CUDA graph, as training does (checkouts
+from before it have no such option).
 It drives rsl_rl's algorithm directly (act, env step, process_env_step, compute_returns, update), as
 both this commit and earlier ones can, so that two checkouts compare on one machine. Prints the
 medians, then the profiler's ops sorted by host time and by device time, and the count of CUDA
@@ -44,6 +46,7 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument("--iterations", type=int, default=5, help="timed iterations, after 3 of warm-up")
     parser.add_argument("--rows", type=int, default=40, help="rows of each profiler table")
+    parser.add_argument("--graph", action="store_true", help="replay the mini-batch steps from a CUDA graph")
     args = parser.parse_args()
     if not torch.cuda.is_available():
         parser.error("this profiles the GPU: no CUDA device is available")
@@ -51,6 +54,8 @@ def main() -> None:
     task = load_task(args.task)
     vecenv = RslRlVecEnv(LocomotionEnv(task, args.num_envs, device="cuda:0", seed=0))
     cfg = rsl_rl_cfg(task) | {"logger": "tensorboard"}
+    if args.graph:
+        cfg["algorithm"]["graph"] = True
     with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks
         alg = OnPolicyRunner(vecenv, cfg, log_dir=None, device="cuda:0").alg
     obs = vecenv.get_observations().clone()
@@ -82,12 +87,15 @@ def main() -> None:
         torch.cuda.synchronize()
     averages = prof.key_averages()
     kernels = sum(a.count for a in averages if a.key in KERNEL_LAUNCHES)
+    graphs = sum(a.count for a in averages if a.key == "cudaGraphLaunch")
     print(averages.table(sort_by="self_cpu_time_total", row_limit=args.rows))
     print(averages.table(sort_by="self_device_time_total", row_limit=args.rows))
     collection, update = (statistics.median(t) for t in zip(*times, strict=True))
+    mode = "graph" if args.graph else "eager"
     print(
-        f"{args.task} at {args.num_envs} envs: collection {collection:.3f} s, update {update:.3f} s per "
-        f"iteration (medians of {args.iterations}); one update launches {kernels} CUDA kernels"
+        f"{args.task} at {args.num_envs} envs, update {mode}: collection {collection:.3f} s, update "
+        f"{update:.3f} s per iteration (medians of {args.iterations}); one update launches {kernels} CUDA "
+        f"kernels and {graphs} graphs"
     )
 
 

@@ -1,4 +1,4 @@
-"""PPO: rsl_rl's algorithm with a storage and optimizer that suit a captured rollout step, and the
+"""PPO: rsl_rl's algorithm with a storage, optimizer and update that suit CUDA graphs, and the
 rsl_rl configuration built from a task's typed `PPOConfig`."""
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from torch import nn
 
 from locomotion.config import PPOConfig, TaskConfig
 from locomotion.errors import UserInputError
+from locomotion.sim.capture import CapturedStep
 
 
 def obs_groups(task: TaskConfig) -> dict[str, list[str]]:
@@ -111,14 +112,30 @@ class RolloutBuffer(RolloutStorage):
         self.index.zero_()
 
 
+def adapted_learning_rate(lr: torch.Tensor, kl: torch.Tensor, desired_kl: float) -> torch.Tensor:
+    """rsl_rl's adaptive schedule, on the device: ÷1.5 (not below 1e-5) when the mean KL exceeds twice
+    the desired one, ×1.5 (not above 1e-2) when it is positive and below half of it."""
+    lower = (lr / 1.5).clamp(min=1e-5)
+    higher = (lr * 1.5).clamp(max=1e-2)
+    return torch.where(
+        kl > 2.0 * desired_kl, lower, torch.where((kl < desired_kl / 2.0) & (kl > 0.0), higher, lr)
+    )
+
+
 class PPO(rsl_rl.algorithms.PPO):
     """rsl_rl's PPO, unchanged in what it computes, made replayable and quicker around it:
 
     - its storage is a `RolloutBuffer`, so that `act` + `process_env_step` replay from a CUDA graph;
+    - its update takes the same mini-batch steps as rsl_rl's, but keeps the losses and the adaptive
+      learning rate on the device, so that each step can replay from a CUDA graph (`graph=True`, on
+      one CUDA device: a step is ~220 small kernels, which rsl_rl launches one by one and follows
+      with 7 reads back to the host);
     - after each update, the buffers rsl_rl rebinds (its observation normalizer's std) are copied
       back into the tensors that a captured rollout step reads;
-    - on CUDA, Adam is fused: one kernel per step instead of one per parameter group operation.
+    - on CUDA, Adam is fused and capturable: a few kernels per step, its step count on the device.
     """
+
+    learning_rate: float
 
     @staticmethod
     def check(settings: PPOConfig, num_envs: int) -> None:
@@ -140,33 +157,137 @@ class PPO(rsl_rl.algorithms.PPO):
         actor.load_state_dict(weights)
         return actor
 
-    def __init__(self, actor: MLPModel, critic: MLPModel, storage: RolloutStorage, **kwargs: Any):
+    def __init__(
+        self, actor: MLPModel, critic: MLPModel, storage: RolloutStorage, graph: bool = False, **kwargs: Any
+    ):
         if actor.is_recurrent or critic.is_recurrent:
             raise UserInputError("recurrent actors and critics are not supported")
         super().__init__(actor, critic, RolloutBuffer(storage), **kwargs)
-        if self.device.startswith("cuda"):
-            params = itertools.chain(self.actor.parameters(), self.critic.parameters())
-            self.optimizer = torch.optim.Adam(params, lr=self.learning_rate, fused=True)
+        if self.rnd or self.symmetry or self.normalize_advantage_per_mini_batch or self.use_mixed_precision:
+            raise UserInputError(
+                "RND, symmetry, per-mini-batch advantages and mixed precision are not supported"
+            )
+        on_cuda = self.device.startswith("cuda")
+        self._lr = torch.tensor(self.learning_rate, device=self.device)  # the optimizer's, adapted in place
+        params = itertools.chain(self.actor.parameters(), self.critic.parameters())
+        self.optimizer = torch.optim.Adam(params, lr=self._lr, fused=on_cuda, capturable=on_cuda)
+        transitions = self.storage.num_envs * self.storage.num_transitions_per_env
+        self._mini_batch_size = transitions // self.num_mini_batches
+        self._batch_indices = torch.zeros(self._mini_batch_size, dtype=torch.long, device=self.device)
+        self._loss_sums = torch.zeros(3, device=self.device)  # value, surrogate, entropy
+        self._rollout: TensorDict | None = None  # the storage, flat, where a captured step reads it
+        # NCCL's collectives inside a capture are untested here: updates across GPUs stay eager
+        self.mini_batch_step = CapturedStep(
+            self._mini_batch_step, self.device, enabled=graph and not self.is_multi_gpu
+        )
 
     def update(self) -> dict[str, float]:
+        """rsl_rl's update: `num_learning_epochs` passes over one random order of the rollout in
+        `num_mini_batches` steps, then the observation normalizers' update. Mean losses, read once."""
         buffers = [
             (module, name, buffer)
             for module in self._buffer_owners()
             for name, buffer in module._buffers.items()
             if buffer is not None
         ]
-        losses = super().update()
+        rollout = self._flat_rollout()
+        if self._rollout is None:
+            self._rollout = rollout.clone()
+        else:
+            self._rollout.update_(rollout)
+        order = torch.randperm(self.num_mini_batches * self._mini_batch_size, device=self.device)
+        self._loss_sums.zero_()
+        for _ in range(self.num_learning_epochs):
+            for batch in order.view(self.num_mini_batches, self._mini_batch_size):
+                self._batch_indices.copy_(batch)
+                self.mini_batch_step()
+        obs = self.storage.observations.flatten(0, 1)
+        self.actor.update_normalization(obs)
+        self.critic.update_normalization(obs)
+        self.storage.clear()
         for module, name, buffer in buffers:
             rebound = module._buffers[name]
             if rebound is not None and rebound is not buffer:  # keep it where a graph reads it
                 buffer.copy_(rebound)
                 module._buffers[name] = buffer
-        return losses
+        self.learning_rate = self._lr.item()
+        value, surrogate, entropy = (
+            self._loss_sums / (self.num_learning_epochs * self.num_mini_batches)
+        ).tolist()
+        return {"value": value, "surrogate": surrogate, "entropy": entropy}
+
+    def _flat_rollout(self) -> TensorDict:
+        """The storage's fields a mini-batch reads, with steps and envs flattened into one dimension."""
+        st = self.storage
+        assert st.distribution_params is not None
+        fields = {
+            "observations": st.observations,
+            "actions": st.actions,
+            "values": st.values,
+            "returns": st.returns,
+            "advantages": st.advantages,  # compute_returns binds a new tensor every rollout
+            "old_actions_log_prob": st.actions_log_prob,
+        } | {f"old_distribution_params_{k}": p for k, p in enumerate(st.distribution_params)}
+        return TensorDict(fields, batch_size=[st.num_transitions_per_env, st.num_envs]).flatten(0, 1)
+
+    def _mini_batch_step(self) -> None:
+        """One mini-batch step of rsl_rl's PPO (its surrogate, clipped value and entropy losses, its
+        adaptive learning rate, per-network gradient clipping, Adam) on the rollout's rows
+        `_batch_indices`, with nothing read back to the host."""
+        assert self._rollout is not None
+        batch = self._rollout[self._batch_indices]
+        old_params = tuple(
+            batch[f"old_distribution_params_{k}"] for k in range(len(self.storage.distribution_params))
+        )
+        self.actor(batch["observations"], stochastic_output=True)
+        actions_log_prob = self.actor.get_output_log_prob(batch["actions"])
+        values = self.critic(batch["observations"])
+        entropy = self.actor.output_entropy
+        if self.desired_kl is not None and self.schedule == "adaptive":
+            with torch.no_grad():
+                kl_mean = self.actor.get_kl_divergence(
+                    old_params, self.actor.output_distribution_params
+                ).mean()
+                if self.is_multi_gpu:
+                    torch.distributed.all_reduce(kl_mean, op=torch.distributed.ReduceOp.SUM)
+                    kl_mean /= self.gpu_world_size
+                self._lr.copy_(adapted_learning_rate(self._lr, kl_mean, self.desired_kl))
+        # the clipped surrogate: max(-A·r, -A·clip(r, 1 ± ε)), r = π(a|s) / π_old(a|s)
+        ratio = torch.exp(actions_log_prob - batch["old_actions_log_prob"].squeeze())
+        advantages = batch["advantages"].squeeze()
+        clipped_ratio = ratio.clamp(1.0 - self.clip_param, 1.0 + self.clip_param)
+        surrogate_loss = torch.max(-advantages * ratio, -advantages * clipped_ratio).mean()
+        value_loss = (batch["returns"] - values).pow(2)
+        if self.use_clipped_value_loss:  # V_old + clip(V - V_old, ±ε) against the return, the worse of both
+            clipped = batch["values"] + (values - batch["values"]).clamp(-self.clip_param, self.clip_param)
+            value_loss = torch.max(value_loss, (clipped - batch["returns"]).pow(2))
+        value_loss = value_loss.mean()
+        loss = surrogate_loss + self.value_loss_coef * value_loss - self.entropy_coef * entropy.mean()
+        self.optimizer.zero_grad()
+        loss.backward()
+        if self.is_multi_gpu:
+            self.reduce_parameters()
+        nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
+        nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+        self.optimizer.step()
+        self._loss_sums += torch.stack([value_loss, surrogate_loss, entropy.mean()]).detach()
+
+    def save(self) -> dict:
+        saved = super().save()
+        for group in saved["optimizer_state_dict"]["param_groups"]:  # a number in the file, as rsl_rl's
+            group["lr"] = float(group["lr"])
+        return saved
 
     def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
         resumed = super().load(loaded_dict, load_cfg, strict)
-        for group in self.optimizer.param_groups:  # a checkpoint's settings would turn fusing off
-            group["fused"] = self.device.startswith("cuda")
+        self._lr.fill_(float(self.learning_rate))
+        self.learning_rate = float(self.learning_rate)
+        on_cuda = self.device.startswith("cuda")
+        for group in self.optimizer.param_groups:  # a checkpoint's settings would undo ours
+            group.update(lr=self._lr, fused=on_cuda, capturable=on_cuda)
+        if on_cuda:  # a capturable Adam counts its steps on the device
+            for state in self.optimizer.state.values():
+                state["step"] = state["step"].to(self.device, torch.float32)
         return resumed
 
     def _buffer_owners(self) -> list[nn.Module]:

@@ -24,18 +24,22 @@ from locomotion.train.logger import EpisodeReturns, ProgressLogger, RunWriter
 from locomotion.train.vecenv import RslRlVecEnv
 
 
-def _runner_cfg(task: TaskConfig) -> dict[str, Any]:
-    """rsl_rl's runner dict: PPO's part (`rsl_rl_cfg`) and the loop's, our logger among it."""
+def _runner_cfg(task: TaskConfig, graph: bool) -> dict[str, Any]:
+    """rsl_rl's runner dict: PPO's part (`rsl_rl_cfg`, its update replayed from a graph or not) and
+    the loop's, our logger among it."""
+    cfg = rsl_rl_cfg(task)
+    cfg["algorithm"]["graph"] = graph and task.algo.ppo.update_graph
     loop = {
         "save_interval": task.algo.ppo.save_interval,
         "logger": {"class_name": f"{RunWriter.__module__}:RunWriter"},
     }
-    return rsl_rl_cfg(task) | loop
+    return cfg | loop
 
 
 class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
     """OnPolicyRunner whose checkpoints are atomic and self-describing, with our progress logger, and
-    whose rollout replays each policy step (act, env step, store) from CUDA graphs.
+    whose rollout replays each policy step (act, env step, store) from CUDA graphs, as PPO's update
+    does each mini-batch step.
 
     rsl_rl's own loop waits for the GPU at every step (its NaN check and episode bookkeeping read
     values back to the host), so ours keeps those on the device and reads them once per iteration.
@@ -55,7 +59,7 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
         log_git_diff: bool = False,
     ):
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks in full
-            super().__init__(env, _runner_cfg(env.env.cfg), log_dir=str(run_dir), device=device)
+            super().__init__(env, _runner_cfg(env.env.cfg, graph), log_dir=str(run_dir), device=device)
         self.meta = checkpoint_meta(env.env, self.name)
         self.logger = ProgressLogger(
             log_dir=str(run_dir),

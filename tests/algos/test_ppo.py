@@ -4,14 +4,16 @@ buffer written at a device-held step, and the update that keeps its buffers wher
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 
 import pytest
+import rsl_rl.algorithms
 import torch
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
-from locomotion.algos.ppo import PPO, RolloutBuffer, obs_groups, rsl_rl_cfg
+from locomotion.algos.ppo import PPO, RolloutBuffer, adapted_learning_rate, obs_groups, rsl_rl_cfg
 from locomotion.config import load_task
 from locomotion.errors import UserInputError
 
@@ -143,20 +145,28 @@ def test_the_rollout_buffer_stores_what_rsl_rls_storage_stores_and_starts_over_w
     torch.testing.assert_close(buffer.actions[1], plain.actions[1], rtol=0, atol=0)
 
 
-def new_algorithm() -> PPO:
+def new_algorithm(device: str = "cpu", graph: bool = False, **changes) -> PPO:
     env = types.SimpleNamespace(num_envs=NUM_ENVS, num_actions=NUM_ACTIONS)
-    cfg = rsl_rl_cfg(task(compile=False, num_mini_batches=2)) | {"multi_gpu": None}
-    return PPO.construct_algorithm(observations(), env, cfg, "cpu")
+    cfg = rsl_rl_cfg(task(compile=False, num_mini_batches=2, **changes)) | {"multi_gpu": None}
+    cfg["algorithm"]["graph"] = graph
+    return PPO.construct_algorithm(observations().to(device), env, cfg, device)
+
+
+def rollout(algorithm: PPO) -> None:
+    """One rollout of random observations and rewards, some episodes ending, and its returns."""
+    device = algorithm.device
+    with torch.inference_mode():
+        for _ in range(NUM_STEPS):
+            obs = observations().to(device)
+            algorithm.act(obs)
+            dones = (torch.rand(NUM_ENVS) < 0.3).to(device)
+            algorithm.process_env_step(obs, torch.randn(NUM_ENVS, device=device), dones, {})
+        algorithm.compute_returns(observations().to(device))
 
 
 def rollout_and_update(algorithm: PPO) -> None:
-    """One rollout of random observations and rewards, then an update (normalizers and weights move)."""
-    with torch.inference_mode():
-        for _ in range(NUM_STEPS):
-            obs = observations()
-            algorithm.act(obs)
-            algorithm.process_env_step(obs, torch.randn(NUM_ENVS), torch.zeros(NUM_ENVS), {})
-        algorithm.compute_returns(observations())
+    """One rollout, then an update (normalizers and weights move)."""
+    rollout(algorithm)
     algorithm.update()
 
 
@@ -187,6 +197,48 @@ def test_an_update_keeps_every_model_buffer_where_a_captured_step_reads_it():
     assert any(
         not torch.equal(buffer, before[key]) for key, buffer in held.items()
     )  # ... with the new values
+
+
+def test_the_adaptive_learning_rate_follows_rsl_rls_rule_and_bounds():
+    lr = torch.tensor([3e-4, 1.2e-5, 3e-4, 8e-3, 3e-4, 3e-4])
+    kl = torch.tensor([0.05, 0.05, 0.001, 0.001, 0.0, 0.01])  # desired 0.01: over 2×, under ½, 0, within
+    expected = torch.tensor([2e-4, 1e-5, 4.5e-4, 1e-2, 3e-4, 3e-4])
+    torch.testing.assert_close(adapted_learning_rate(lr, kl, 0.01), expected, rtol=1e-6, atol=0)
+
+
+@pytest.mark.parametrize(
+    ("schedule", "desired_kl", "lr_moves"),
+    [("fixed", 0.02, 0), ("adaptive", 1e-9, -1), ("adaptive", 1e3, 1)],  # KL always too high, too low
+)
+def test_an_update_takes_the_steps_rsl_rls_update_takes(schedule, desired_kl, lr_moves):
+    algorithms = []
+    for _ in range(2):  # the same networks, rollout and mini-batch order
+        torch.manual_seed(0)
+        # a clip range small enough that both clips bind after the first step
+        algorithms.append(new_algorithm(schedule=schedule, desired_kl=desired_kl, clip_param=0.002))
+        rollout(algorithms[-1])
+    ours, theirs = algorithms
+    before = [p.detach().clone() for p in ours.actor.parameters()]
+    torch.manual_seed(1)
+    our_losses = ours.update()
+    torch.manual_seed(1)
+    their_losses = rsl_rl.algorithms.PPO.update(theirs)
+
+    assert our_losses.keys() == their_losses.keys()
+    for key, value in their_losses.items():
+        assert our_losses[key] == pytest.approx(value, rel=1e-5), key
+    assert ours.learning_rate == pytest.approx(theirs.learning_rate, rel=1e-6)
+    # 2 epochs × 2 mini-batches, each but the first moving the rate by 1.5× (in the first, the policy
+    # is still the rollout's: the KL is 0)
+    assert round(math.log(ours.learning_rate / 2e-4, 1.5)) == lr_moves * 3
+    for name in ("actor", "critic"):
+        mine, reference = getattr(ours, name).state_dict(), getattr(theirs, name).state_dict()
+        for key, value in reference.items():  # weights, and the normalizers updated after the steps
+            torch.testing.assert_close(mine[key], value, rtol=1e-5, atol=1e-7, msg=f"{name} {key}")
+    assert all(not torch.equal(p, q) for p, q in zip(ours.actor.parameters(), before, strict=True))
+    moments = ours.optimizer.state_dict()["state"], theirs.optimizer.state_dict()["state"]
+    for index, state in moments[1].items():
+        torch.testing.assert_close(moments[0][index]["exp_avg_sq"], state["exp_avg_sq"], rtol=1e-5, atol=1e-9)
 
 
 def test_the_play_actor_acts_as_the_trained_actors_mean():
@@ -235,3 +287,29 @@ def test_a_rollout_of_one_step_fits_the_buffer():
     step = transition()
     buffer.add_transition(step)
     torch.testing.assert_close(buffer.actions[0], step.actions, rtol=0, atol=0)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graphs need a GPU")
+def test_updates_replayed_from_cuda_graphs_equal_eager_ones_and_never_wait_for_the_gpu():
+    runs = []
+    for graph in (False, True):
+        torch.manual_seed(0)
+        algorithm = new_algorithm("cuda", graph, schedule="adaptive", desired_kl=1e-3, clip_param=0.002)
+        losses = []
+        for _ in range(3):  # 12 mini-batch steps: 2 of warm-up, the recorded one, 9 replays
+            rollout(algorithm)
+            losses.append(algorithm.update())
+        assert algorithm.mini_batch_step.captured == graph
+        params = [p.detach().clone() for p in (*algorithm.actor.parameters(), *algorithm.critic.parameters())]
+        runs.append((losses, algorithm.learning_rate, params))
+        torch.cuda.set_sync_debug_mode("error")  # a step, eager or replayed, reads nothing back
+        try:
+            algorithm.mini_batch_step()
+        finally:
+            torch.cuda.set_sync_debug_mode("default")
+    (eager_losses, eager_lr, eager_params), (losses, lr, params) = runs
+    for ours, eager in zip(losses, eager_losses, strict=True):
+        assert ours == pytest.approx(eager, rel=1e-5)
+    assert lr == pytest.approx(eager_lr, rel=1e-6)
+    for ours, eager in zip(params, eager_params, strict=True):
+        torch.testing.assert_close(ours, eager)

@@ -18,7 +18,7 @@ from locomotion.errors import UserInputError
 from locomotion.train.checkpoint import checkpoint_meta, load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import BudgetReached, read_metrics
-from locomotion.train.on_policy import OnPolicyRunner
+from locomotion.train.on_policy import OnPolicyRunner, _runner_cfg
 from locomotion.train.vecenv import RslRlVecEnv
 from tests.train.conftest import record_inputs
 
@@ -48,6 +48,16 @@ def test_the_adapter_has_what_rsl_rl_s_vecenv_declares(ppo_env):
     shape = (vecenv.num_envs, vecenv.num_actions, vecenv.max_episode_length, vecenv.device)
     assert shape == (NUM_ENVS, 12, ppo_env.max_episode_steps, "cpu")
     assert vecenv.cfg == to_dict(ppo_env.cfg) and vecenv.cfg["name"] == "go1-flat"
+
+
+@pytest.mark.parametrize(
+    ("graph", "update_graph", "replayed"), [(True, True, True), (True, False, False), (False, True, False)]
+)
+def test_the_update_replays_from_a_graph_with_the_rollout_unless_the_task_says_not(
+    graph, update_graph, replayed
+):
+    task = load_task("go1-flat", (f"algo.ppo.update_graph={str(update_graph).lower()}",))
+    assert _runner_cfg(task, graph)["algorithm"]["graph"] is replayed
 
 
 def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
