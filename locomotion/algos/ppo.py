@@ -7,6 +7,7 @@ import itertools
 from typing import Any
 
 import rsl_rl.algorithms
+import rsl_rl.modules
 import torch
 from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
@@ -29,7 +30,10 @@ def actor_cfg(ppo: PPOConfig) -> dict[str, Any]:
         "hidden_dims": list(ppo.actor_hidden_dims),
         "activation": ppo.activation,
         "obs_normalization": ppo.obs_normalization,
-        "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": ppo.init_noise_std},
+        "distribution_cfg": {
+            "class_name": f"{__name__}:GaussianDistribution",
+            "init_std": ppo.init_noise_std,
+        },
     }
 
 
@@ -63,6 +67,17 @@ def rsl_rl_cfg(task: TaskConfig) -> dict[str, Any]:
             "obs_normalization": ppo.obs_normalization,
         },
     }
+
+
+class GaussianDistribution(rsl_rl.modules.GaussianDistribution):
+    """rsl_rl's Gaussian policy distribution, sampled without a host sync: `torch.normal` first checks
+    on the host that every std is >= 0 (a read of the device no CUDA graph may hold), then draws
+    N(0, 1) in place and scales and shifts it, which is what `sample` does, draw for draw. The std is
+    positive by construction (rsl_rl clamps it to at least 1e-6)."""
+
+    def sample(self) -> torch.Tensor:
+        with torch.no_grad():
+            return torch.empty_like(self.mean).normal_().mul_(self.std).add_(self.mean)
 
 
 class RolloutBuffer(RolloutStorage):

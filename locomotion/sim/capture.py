@@ -52,6 +52,7 @@ def warp_stream(stream: torch.cuda.Stream) -> wp.Stream:
     wrapper makes Warp forget its stream, and torch's pool hands the same streams out again."""
     key = (stream.device, stream.cuda_stream)  # by device too: every default stream's handle is 0
     if key not in _warp_streams:
+        wp.init()  # a step with no simulator in it may come first
         _warp_streams[key] = wp.stream_from_torch(stream)
     return _warp_streams[key]
 
@@ -127,6 +128,10 @@ class CapturedStep(Generic[Out]):
         gc.collect()
         gc_was_enabled = gc.isenabled()
         token = _recording.set(self)
+        # a capture that fails cannot end cleanly, and leaves the generators it drew from "capturing"
+        # (every eager draw after then raises): they get back their state from before it
+        generators = [torch.cuda.default_generators[torch.device(self._device).index or 0], *self._generators]
+        states = [generator.clone_state() for generator in generators]
         try:
             gc.disable()
             self._begin_torch_graph()
@@ -134,6 +139,8 @@ class CapturedStep(Generic[Out]):
             self._end_torch_graph()
         except BaseException as e:
             self._abandon_torch_graph()
+            for generator, state in zip(generators, states, strict=True):
+                generator.graphsafe_set_state(state)
             self._launches = None
             if not isinstance(e, RuntimeError):
                 raise

@@ -9,11 +9,19 @@ import types
 
 import pytest
 import rsl_rl.algorithms
+import rsl_rl.modules
 import torch
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
-from locomotion.algos.ppo import PPO, RolloutBuffer, adapted_learning_rate, obs_groups, rsl_rl_cfg
+from locomotion.algos.ppo import (
+    PPO,
+    GaussianDistribution,
+    RolloutBuffer,
+    adapted_learning_rate,
+    obs_groups,
+    rsl_rl_cfg,
+)
 from locomotion.config import load_task
 from locomotion.errors import UserInputError
 
@@ -76,7 +84,7 @@ def test_every_setting_reaches_its_rsl_rl_key():
             "hidden_dims": [16, 8],
             "activation": "tanh",
             "obs_normalization": False,
-            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.3},
+            "distribution_cfg": {"class_name": "locomotion.algos.ppo:GaussianDistribution", "init_std": 0.3},
         },
         "critic": {
             "class_name": "MLPModel",
@@ -197,6 +205,23 @@ def test_an_update_keeps_every_model_buffer_where_a_captured_step_reads_it():
     assert any(
         not torch.equal(buffer, before[key]) for key, buffer in held.items()
     )  # ... with the new values
+
+
+def test_the_policy_samples_as_rsl_rls_gaussian_does_draw_for_draw():
+    ours, theirs = (
+        GaussianDistribution(NUM_ACTIONS, init_std=0.3),
+        rsl_rl.modules.GaussianDistribution(NUM_ACTIONS),
+    )
+    theirs.load_state_dict(ours.state_dict())
+    mean = torch.randn(5, NUM_ACTIONS)
+    ours.update(mean)
+    theirs.update(mean)
+    for _ in range(3):
+        seed = torch.seed()
+        sample = ours.sample()
+        torch.manual_seed(seed)
+        torch.testing.assert_close(sample, theirs.sample(), rtol=0, atol=0)
+    assert not torch.allclose(ours.sample(), ours.sample())  # it draws
 
 
 def test_the_adaptive_learning_rate_follows_rsl_rls_rule_and_bounds():

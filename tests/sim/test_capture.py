@@ -33,13 +33,20 @@ def test_on_the_cpu_every_call_is_eager():
 
 @cuda
 def test_a_step_that_cannot_be_captured_says_so_and_ends_its_captures():
-    x = torch.ones(4, device="cuda")
-    step = CapturedStep(lambda: x.sum().item(), "cuda", warmup=0)  # a host read: not capturable
+    generator = torch.Generator("cuda")
+
+    def step_that_reads_back() -> float:  # a host read: not capturable
+        return (
+            (torch.randn(4, device="cuda") + torch.randn(4, device="cuda", generator=generator)).sum().item()
+        )
+
+    step = CapturedStep(step_that_reads_back, "cuda", [generator], warmup=0)
     with pytest.raises(UserInputError, match="cannot be captured as a CUDA graph"):
         step()
     assert not step.captured
     torch.cuda.synchronize()  # forbidden while a capture is open
     assert not wp.get_device("cuda").is_capturing  # nor does Warp think one is (it would defer frees)
+    torch.randn(4, device="cuda") + torch.randn(4, device="cuda", generator=generator)  # both draw again
 
 
 @cuda
