@@ -193,7 +193,10 @@ class PPO(rsl_rl.algorithms.PPO):
         self._rollout: TensorDict | None = None  # the storage, flat, where a captured step reads it
         # NCCL's collectives inside a capture are untested here: updates across GPUs stay eager
         self.mini_batch_step = CapturedStep(
-            self._mini_batch_step, self.device, enabled=graph and not self.is_multi_gpu
+            self._mini_batch_step,
+            self.device,
+            enabled=graph and not self.is_multi_gpu,
+            remedy="set algo.ppo.update_graph=false (or run it with --eager)",
         )
 
     def update(self) -> dict[str, float]:

@@ -63,6 +63,7 @@ class CapturedStep(Generic[Out]):
 
     `generators` are the torch generators `fn` draws from besides the default one; the replay
     advances them as eager calls would. With `enabled=False`, or on the CPU, every call is eager.
+    `remedy` ends the error a step that cannot be captured raises: the setting that makes it eager.
     """
 
     def __init__(
@@ -72,11 +73,13 @@ class CapturedStep(Generic[Out]):
         generators: Sequence[torch.Generator] = (),
         warmup: int = 2,
         enabled: bool = True,
+        remedy: str = "run it with --eager",
     ):
         self._fn = fn
         self._device = device
         self._generators = generators
         self._warmup = warmup
+        self._remedy = remedy
         self.enabled = enabled and device.startswith("cuda")
         self._calls = 0
         self._launches: list[Callable[[], None]] | None = None  # the replay, in order
@@ -146,7 +149,7 @@ class CapturedStep(Generic[Out]):
                 raise
             first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise UserInputError(
-                f"This step cannot be captured as a CUDA graph ({first_line}); run it with --eager"
+                f"This step cannot be captured as a CUDA graph ({first_line}); {self._remedy}"
             ) from e
         finally:
             _recording.reset(token)

@@ -32,7 +32,10 @@ def test_on_the_cpu_every_call_is_eager():
 
 
 @cuda
-def test_a_step_that_cannot_be_captured_says_so_and_ends_its_captures():
+@pytest.mark.parametrize(
+    ("remedy", "ending"), [({}, "; run it with --eager"), ({"remedy": "set x=false"}, "; set x=false")]
+)
+def test_a_step_that_cannot_be_captured_says_so_and_ends_its_captures(remedy, ending):
     generator = torch.Generator("cuda")
 
     def step_that_reads_back() -> float:  # a host read: not capturable
@@ -40,9 +43,10 @@ def test_a_step_that_cannot_be_captured_says_so_and_ends_its_captures():
             (torch.randn(4, device="cuda") + torch.randn(4, device="cuda", generator=generator)).sum().item()
         )
 
-    step = CapturedStep(step_that_reads_back, "cuda", [generator], warmup=0)
-    with pytest.raises(UserInputError, match="cannot be captured as a CUDA graph"):
+    step = CapturedStep(step_that_reads_back, "cuda", [generator], warmup=0, **remedy)
+    with pytest.raises(UserInputError, match="cannot be captured as a CUDA graph") as error:
         step()
+    assert str(error.value).endswith(ending) and "\n" not in str(error.value)
     assert not step.captured
     torch.cuda.synchronize()  # forbidden while a capture is open
     assert not wp.get_device("cuda").is_capturing  # nor does Warp think one is (it would defer frees)
