@@ -55,6 +55,13 @@ def active() -> bool:
     return dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1
 
 
+def average(value: torch.Tensor) -> None:
+    """x ← (1/K) Σ_k x_k over the K ranks, in place."""
+    if active():
+        dist.all_reduce(value)
+        value /= dist.get_world_size()
+
+
 def average_gradients(parameters: Iterable[nn.Parameter]) -> None:
     """g ← (1/K) Σ_k g_k over the K ranks, in place."""
     if not active():
@@ -63,8 +70,7 @@ def average_gradients(parameters: Iterable[nn.Parameter]) -> None:
     if not grads:
         return
     flat = torch.cat([g.reshape(-1) for g in grads])
-    dist.all_reduce(flat)
-    flat /= dist.get_world_size()
+    average(flat)
     for g, chunk in zip(grads, torch.split(flat, [g.numel() for g in grads]), strict=True):
         g.copy_(chunk.view_as(g))
 

@@ -19,6 +19,10 @@ def main() -> None:
     assert distributed.active() and dist.get_backend() == "gloo"
     distributed.init_process_group("cpu")  # a second runner in the process joins no second group
 
+    value = torch.tensor(rank + 1.0)  # 1 and 2
+    distributed.average(value)
+    assert value.item() == 1.5
+
     layer = torch.nn.Linear(2, 1)
     layer.weight.grad = torch.full((1, 2), rank + 1.0)  # 1 and 2: the mean is 1.5
     distributed.average_gradients(layer.parameters())  # the bias has no gradient: skipped

@@ -89,6 +89,9 @@ def test_one_process_is_its_own_world(monkeypatch):
     assert distributed.rank_device("cuda") == "cuda"  # one process: the device as given
     distributed.init_process_group("cpu")  # no group to join
     assert not distributed.active() and not torch.distributed.is_initialized()
+    value = torch.tensor(3.0)
+    distributed.average(value)
+    assert value.item() == 3.0
     layer = torch.nn.Linear(2, 1)
     layer.weight.grad = torch.ones(1, 2)
     distributed.average_gradients(layer.parameters())

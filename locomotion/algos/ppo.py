@@ -14,6 +14,7 @@ from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 from torch import nn
 
+from locomotion import distributed
 from locomotion.config import PPOConfig, TaskConfig
 from locomotion.errors import UserInputError
 from locomotion.sim.capture import CapturedStep
@@ -266,9 +267,7 @@ class PPO(rsl_rl.algorithms.PPO):
                 kl_mean = self.actor.get_kl_divergence(
                     old_params, self.actor.output_distribution_params
                 ).mean()
-                if self.is_multi_gpu:
-                    torch.distributed.all_reduce(kl_mean, op=torch.distributed.ReduceOp.SUM)
-                    kl_mean /= self.gpu_world_size
+                distributed.average(kl_mean)  # every rank adapts its rate alike
                 self._lr.copy_(adapted_learning_rate(self._lr, kl_mean, self.desired_kl))
         # the clipped surrogate: max(-A·r, -A·clip(r, 1 ± ε)), r = π(a|s) / π_old(a|s)
         ratio = torch.exp(actions_log_prob - batch["old_actions_log_prob"].squeeze())

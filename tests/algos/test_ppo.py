@@ -9,6 +9,7 @@ import types
 
 import pytest
 import rsl_rl.algorithms
+import rsl_rl.algorithms.ppo
 import rsl_rl.modules
 import torch
 from rsl_rl.storage import RolloutStorage
@@ -225,45 +226,82 @@ def test_the_policy_samples_as_rsl_rls_gaussian_does_draw_for_draw():
 
 
 def test_the_adaptive_learning_rate_follows_rsl_rls_rule_and_bounds():
-    lr = torch.tensor([3e-4, 1.2e-5, 3e-4, 8e-3, 3e-4, 3e-4])
-    kl = torch.tensor([0.05, 0.05, 0.001, 0.001, 0.0, 0.01])  # desired 0.01: over 2×, under ½, 0, within
-    expected = torch.tensor([2e-4, 1e-5, 4.5e-4, 1e-2, 3e-4, 3e-4])
-    torch.testing.assert_close(adapted_learning_rate(lr, kl, 0.01), expected, rtol=1e-6, atol=0)
+    # desired KL 0.25, so that 2× and ½ of it are exact in float32
+    cases = [  # (lr, KL, the lr after)
+        (3e-4, 1.25, 2e-4),  # over 2×: ÷1.5
+        (1.2e-5, 1.25, 1e-5),  # ... but not below 1e-5
+        (3e-4, 0.7, 2e-4),  # 2.8×: still over
+        (3e-4, 0.5, 3e-4),  # exactly 2×: kept
+        (3e-4, 0.025, 4.5e-4),  # under ½: ×1.5
+        (8e-3, 0.025, 1e-2),  # ... but not above 1e-2
+        (3e-4, 0.1, 4.5e-4),  # 0.4×: still under
+        (3e-4, 0.125, 3e-4),  # exactly ½: kept
+        (3e-4, 0.0, 3e-4),  # 0 (the policy has not moved yet): kept
+        (3e-4, 0.25, 3e-4),  # within: kept
+    ]
+    lr, kl, expected = (torch.tensor(column) for column in zip(*cases, strict=True))
+    torch.testing.assert_close(adapted_learning_rate(lr, kl, 0.25), expected, rtol=1e-6, atol=0)
 
 
 @pytest.mark.parametrize(
     ("schedule", "desired_kl", "lr_moves"),
     [("fixed", 0.02, 0), ("adaptive", 1e-9, -1), ("adaptive", 1e3, 1)],  # KL always too high, too low
 )
-def test_an_update_takes_the_steps_rsl_rls_update_takes(schedule, desired_kl, lr_moves):
+def test_updates_take_the_steps_rsl_rls_update_takes(schedule, desired_kl, lr_moves):
     algorithms = []
     for _ in range(2):  # the same networks, rollout and mini-batch order
         torch.manual_seed(0)
         # a clip range small enough that both clips bind after the first step
-        algorithms.append(new_algorithm(schedule=schedule, desired_kl=desired_kl, clip_param=0.002))
+        algorithms.append(new_algorithm(schedule=schedule, desired_kl=desired_kl, clip_param=1e-4))
         rollout(algorithms[-1])
     ours, theirs = algorithms
-    before = [p.detach().clone() for p in ours.actor.parameters()]
-    torch.manual_seed(1)
-    our_losses = ours.update()
-    torch.manual_seed(1)
-    their_losses = rsl_rl.algorithms.PPO.update(theirs)
-
-    assert our_losses.keys() == their_losses.keys()
-    for key, value in their_losses.items():
-        assert our_losses[key] == pytest.approx(value, rel=1e-5), key
-    assert ours.learning_rate == pytest.approx(theirs.learning_rate, rel=1e-6)
-    # 2 epochs × 2 mini-batches, each but the first moving the rate by 1.5× (in the first, the policy
-    # is still the rollout's: the KL is 0)
-    assert round(math.log(ours.learning_rate / 2e-4, 1.5)) == lr_moves * 3
+    before = [p.detach().clone() for p in (*ours.actor.parameters(), *ours.critic.parameters())]
+    for k in range(2):  # the second update reads the second rollout
+        if k:
+            for algorithm in algorithms:
+                torch.manual_seed(2)
+                rollout(algorithm)
+        torch.manual_seed(1)
+        our_losses = ours.update()
+        torch.manual_seed(1)
+        their_losses = rsl_rl.algorithms.PPO.update(theirs)
+        assert our_losses.keys() == their_losses.keys()
+        for key, value in their_losses.items():  # the surrogate, a mean near 0, loses digits
+            assert our_losses[key] == pytest.approx(value, rel=1e-4), key
+        assert ours.learning_rate == pytest.approx(theirs.learning_rate, rel=1e-6)
+    # 2 updates × 2 epochs × 2 mini-batches, each but an update's first moving the rate by 1.5× (in
+    # the first, the policy is still the rollout's: the KL is 0)
+    assert round(math.log(ours.learning_rate / 2e-4, 1.5)) == lr_moves * 6
     for name in ("actor", "critic"):
         mine, reference = getattr(ours, name).state_dict(), getattr(theirs, name).state_dict()
         for key, value in reference.items():  # weights, and the normalizers updated after the steps
             torch.testing.assert_close(mine[key], value, rtol=1e-5, atol=1e-7, msg=f"{name} {key}")
-    assert all(not torch.equal(p, q) for p, q in zip(ours.actor.parameters(), before, strict=True))
+    after = (*ours.actor.parameters(), *ours.critic.parameters())
+    assert all(not torch.equal(p, q) for p, q in zip(after, before, strict=True))  # all of them learned
     moments = ours.optimizer.state_dict()["state"], theirs.optimizer.state_dict()["state"]
     for index, state in moments[1].items():
         torch.testing.assert_close(moments[0][index]["exp_avg_sq"], state["exp_avg_sq"], rtol=1e-5, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "unsupported",
+    [
+        {"rnd_cfg": {"weight": 1.0}},
+        {"symmetry_cfg": {"use_data_augmentation": True}},
+        {"normalize_advantage_per_mini_batch": True},
+        {"use_mixed_precision": True},
+    ],
+)
+def test_what_the_update_does_not_reproduce_is_refused(unsupported, monkeypatch):
+    # stand-ins: only whether rsl_rl made them matters
+    monkeypatch.setattr(rsl_rl.algorithms.ppo, "RandomNetworkDistillation", lambda **_: object())
+    monkeypatch.setattr(rsl_rl.algorithms.ppo, "Symmetry", lambda **_: object())
+    algorithm = new_algorithm()
+    with pytest.raises(
+        UserInputError,
+        match=r"^RND, symmetry, per-mini-batch advantages and mixed precision are not supported$",
+    ):
+        PPO(algorithm.actor, algorithm.critic, algorithm.storage, **unsupported)
 
 
 def test_the_play_actor_acts_as_the_trained_actors_mean():
@@ -286,7 +324,13 @@ def test_a_saved_algorithm_loads_into_a_fresh_one_whole():
     torch.manual_seed(0)
     saved = trained_algorithm().save()
     fresh = trained_algorithm()
+    lr = saved["optimizer_state_dict"]["param_groups"][0]["lr"]
+    assert type(lr) is float  # a number in the file, not the tensor the optimizer holds
+    fresh._lr.fill_(0.5)
     assert fresh.load(saved, None, strict=True) is True  # rsl_rl's "resumed"
+    assert fresh.learning_rate == pytest.approx(lr) and type(fresh.learning_rate) is float
+    assert all(group["lr"] is fresh._lr for group in fresh.optimizer.param_groups)  # adapted in place
+    assert fresh._lr.item() == pytest.approx(lr)
     for name in ("actor", "critic"):
         for key, value in getattr(fresh, name).state_dict().items():
             torch.testing.assert_close(value, saved[f"{name}_state_dict"][key], rtol=0, atol=0, msg=key)
