@@ -197,7 +197,7 @@ class PPO(rsl_rl.algorithms.PPO):
             self._mini_batch_step,
             self.device,
             enabled=graph and not self.is_multi_gpu,
-            remedy="set algo.ppo.update_graph=false (or run it with --eager)",
+            remedy="start the run with --set algo.ppo.update_graph=false, or run it with --eager",
         )
 
     def update(self) -> dict[str, float]:
@@ -229,10 +229,8 @@ class PPO(rsl_rl.algorithms.PPO):
             if rebound is not None and rebound is not buffer:  # keep it where a graph reads it
                 buffer.copy_(rebound)
                 module._buffers[name] = buffer
-        self.learning_rate = self._lr.item()
-        value, surrogate, entropy = (
-            self._loss_sums / (self.num_learning_epochs * self.num_mini_batches)
-        ).tolist()
+        means = self._loss_sums / (self.num_learning_epochs * self.num_mini_batches)
+        value, surrogate, entropy, self.learning_rate = torch.cat([means, self._lr[None]]).tolist()
         return {"value": value, "surrogate": surrogate, "entropy": entropy}
 
     def _flat_rollout(self) -> TensorDict:
@@ -261,13 +259,14 @@ class PPO(rsl_rl.algorithms.PPO):
         self.actor(batch["observations"], stochastic_output=True)
         actions_log_prob = self.actor.get_output_log_prob(batch["actions"])
         values = self.critic(batch["observations"])
-        entropy = self.actor.output_entropy
+        entropy = self.actor.output_entropy.mean()
         if self.desired_kl is not None and self.schedule == "adaptive":
             with torch.no_grad():
                 kl_mean = self.actor.get_kl_divergence(
                     old_params, self.actor.output_distribution_params
                 ).mean()
-                distributed.average(kl_mean)  # every rank adapts its rate alike
+                if self.is_multi_gpu:  # every rank adapts its rate alike
+                    distributed.average(kl_mean)
                 self._lr.copy_(adapted_learning_rate(self._lr, kl_mean, self.desired_kl))
         # the clipped surrogate: max(-A·r, -A·clip(r, 1 ± ε)), r = π(a|s) / π_old(a|s)
         ratio = torch.exp(actions_log_prob - batch["old_actions_log_prob"].squeeze())
@@ -279,7 +278,7 @@ class PPO(rsl_rl.algorithms.PPO):
             clipped = batch["values"] + (values - batch["values"]).clamp(-self.clip_param, self.clip_param)
             value_loss = torch.max(value_loss, (clipped - batch["returns"]).pow(2))
         value_loss = value_loss.mean()
-        loss = surrogate_loss + self.value_loss_coef * value_loss - self.entropy_coef * entropy.mean()
+        loss = surrogate_loss + self.value_loss_coef * value_loss - self.entropy_coef * entropy
         self.optimizer.zero_grad()
         loss.backward()
         if self.is_multi_gpu:
@@ -287,7 +286,7 @@ class PPO(rsl_rl.algorithms.PPO):
         nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
         nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
         self.optimizer.step()
-        self._loss_sums += torch.stack([value_loss, surrogate_loss, entropy.mean()]).detach()
+        self._loss_sums += torch.stack([value_loss, surrogate_loss, entropy]).detach()
 
     def save(self) -> dict:
         saved = super().save()
@@ -297,8 +296,8 @@ class PPO(rsl_rl.algorithms.PPO):
 
     def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
         resumed = super().load(loaded_dict, load_cfg, strict)
-        self._lr.fill_(float(self.learning_rate))
         self.learning_rate = float(self.learning_rate)
+        self._lr.fill_(self.learning_rate)
         on_cuda = self.device.startswith("cuda")
         for group in self.optimizer.param_groups:  # a checkpoint's settings would undo ours
             group.update(lr=self._lr, fused=on_cuda, capturable=on_cuda)

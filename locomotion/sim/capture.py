@@ -132,8 +132,11 @@ class CapturedStep(Generic[Out]):
         gc_was_enabled = gc.isenabled()
         token = _recording.set(self)
         # a capture that fails cannot end cleanly, and leaves the generators it drew from "capturing"
-        # (every eager draw after then raises): they get back their state from before it
-        generators = [torch.cuda.default_generators[torch.device(self._device).index or 0], *self._generators]
+        # (every eager draw after then raises): they get back their state from before it (graphs
+        # recorded earlier keep the old one, but the failure ends the run)
+        index = torch.device(self._device).index
+        default = torch.cuda.default_generators[torch.cuda.current_device() if index is None else index]
+        generators = [default, *self._generators]
         states = [generator.clone_state() for generator in generators]
         try:
             gc.disable()

@@ -12,6 +12,7 @@ import rsl_rl.algorithms
 import rsl_rl.algorithms.ppo
 import rsl_rl.modules
 import torch
+from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
@@ -245,9 +246,18 @@ def test_the_adaptive_learning_rate_follows_rsl_rls_rule_and_bounds():
 
 @pytest.mark.parametrize(
     ("schedule", "desired_kl", "lr_moves"),
-    [("fixed", 0.02, 0), ("adaptive", 1e-9, -1), ("adaptive", 1e3, 1)],  # KL always too high, too low
+    # the KL always too high, always too low, and either (so that its value matters)
+    [("fixed", 0.02, 0), ("adaptive", 1e-9, -1), ("adaptive", 1e3, 1), ("adaptive", 1e-5, None)],
 )
-def test_updates_take_the_steps_rsl_rls_update_takes(schedule, desired_kl, lr_moves):
+def test_updates_take_the_steps_rsl_rls_update_takes(schedule, desired_kl, lr_moves, monkeypatch):
+    kl_inputs: list[tuple[torch.Tensor, ...]] = []  # (old mean, old std, new mean, new std) per step
+    kl_divergence = MLPModel.get_kl_divergence
+
+    def recorded_kl_divergence(model, old, new):
+        kl_inputs.append(tuple(p.detach().clone() for p in (*old, *new)))
+        return kl_divergence(model, old, new)
+
+    monkeypatch.setattr(MLPModel, "get_kl_divergence", recorded_kl_divergence)
     algorithms = []
     for _ in range(2):  # the same networks, rollout and mini-batch order
         torch.manual_seed(0)
@@ -263,15 +273,22 @@ def test_updates_take_the_steps_rsl_rls_update_takes(schedule, desired_kl, lr_mo
                 rollout(algorithm)
         torch.manual_seed(1)
         our_losses = ours.update()
+        our_kl_inputs = kl_inputs[:]
+        kl_inputs.clear()
         torch.manual_seed(1)
         their_losses = rsl_rl.algorithms.PPO.update(theirs)
+        for mine, reference in zip(our_kl_inputs, kl_inputs, strict=True):  # old against new, in order
+            for a, b in zip(mine, reference, strict=True):
+                torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
+        kl_inputs.clear()
         assert our_losses.keys() == their_losses.keys()
         for key, value in their_losses.items():  # the surrogate, a mean near 0, loses digits
             assert our_losses[key] == pytest.approx(value, rel=1e-4), key
         assert ours.learning_rate == pytest.approx(theirs.learning_rate, rel=1e-6)
     # 2 updates × 2 epochs × 2 mini-batches, each but an update's first moving the rate by 1.5× (in
     # the first, the policy is still the rollout's: the KL is 0)
-    assert round(math.log(ours.learning_rate / 2e-4, 1.5)) == lr_moves * 6
+    if lr_moves is not None:
+        assert round(math.log(ours.learning_rate / 2e-4, 1.5)) == lr_moves * 6
     for name in ("actor", "critic"):
         mine, reference = getattr(ours, name).state_dict(), getattr(theirs, name).state_dict()
         for key, value in reference.items():  # weights, and the normalizers updated after the steps
