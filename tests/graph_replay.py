@@ -108,7 +108,9 @@ class EmulatedStep:
     `warmup` calls, recorded on the next, replayed on every call after. Patch it in where the code
     under test builds its CapturedStep."""
 
-    def __init__(self, fn: Callable[[], Any], device: str, generators=(), warmup: int = 2, enabled=True):
+    def __init__(
+        self, fn: Callable[[], Any], device: str, generators=(), warmup: int = 2, enabled=True, remedy=""
+    ):
         self._fn, self._warmup, self._calls = fn, warmup, 0
         self._recording: Recording | None = None
         self._out: Any = None

@@ -54,10 +54,12 @@ def main() -> None:
     task = load_task(args.task)
     vecenv = RslRlVecEnv(LocomotionEnv(task, args.num_envs, device="cuda:0", seed=0))
     cfg = rsl_rl_cfg(task) | {"logger": "tensorboard"}
-    if args.graph:
-        cfg["algorithm"]["graph"] = True
     with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks
         alg = OnPolicyRunner(vecenv, cfg, log_dir=None, device="cuda:0").alg
+    if args.graph:  # as training replays them
+        from locomotion.sim.capture import CapturedStep  # not in every checkout
+
+        alg.mini_batch_step = CapturedStep(alg.mini_batch_step, "cuda:0")
     obs = vecenv.get_observations().clone()
 
     def collect() -> None:

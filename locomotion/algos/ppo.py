@@ -4,6 +4,7 @@ rsl_rl configuration built from a task's typed `PPOConfig`."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from typing import Any
 
 import rsl_rl.algorithms
@@ -17,7 +18,6 @@ from torch import nn
 from locomotion import distributed
 from locomotion.config import PPOConfig, TaskConfig
 from locomotion.errors import UserInputError
-from locomotion.sim.capture import CapturedStep
 
 
 def obs_groups(task: TaskConfig) -> dict[str, list[str]]:
@@ -143,9 +143,9 @@ class PPO(rsl_rl.algorithms.PPO):
 
     - its storage is a `RolloutBuffer`, so that `act` + `process_env_step` replay from a CUDA graph;
     - its update takes the same mini-batch steps as rsl_rl's, but keeps the losses and the adaptive
-      learning rate on the device, so that each step can replay from a CUDA graph (`graph=True`, on
-      one CUDA device: a step is ~220 small kernels, which rsl_rl launches one by one and follows
-      with 7 reads back to the host);
+      learning rate on the device, so that the training loop can replay each step from a CUDA graph
+      (it sets `mini_batch_step`; a step is ~220 small kernels, which rsl_rl launches one by one and
+      follows with 7 reads back to the host);
     - after each update, the buffers rsl_rl rebinds (its observation normalizer's std) are copied
       back into the tensors that a captured rollout step reads;
     - on CUDA, Adam is fused and capturable: a few kernels per step, its step count on the device.
@@ -173,9 +173,7 @@ class PPO(rsl_rl.algorithms.PPO):
         actor.load_state_dict(weights)
         return actor
 
-    def __init__(
-        self, actor: MLPModel, critic: MLPModel, storage: RolloutStorage, graph: bool = False, **kwargs: Any
-    ):
+    def __init__(self, actor: MLPModel, critic: MLPModel, storage: RolloutStorage, **kwargs: Any):
         if actor.is_recurrent or critic.is_recurrent:
             raise UserInputError("recurrent actors and critics are not supported")
         super().__init__(actor, critic, RolloutBuffer(storage), **kwargs)
@@ -192,13 +190,7 @@ class PPO(rsl_rl.algorithms.PPO):
         self._batch_indices = torch.zeros(self._mini_batch_size, dtype=torch.long, device=self.device)
         self._loss_sums = torch.zeros(3, device=self.device)  # value, surrogate, entropy
         self._rollout: TensorDict | None = None  # the storage, flat, where a captured step reads it
-        # NCCL's collectives inside a capture are untested here: updates across GPUs stay eager
-        self.mini_batch_step = CapturedStep(
-            self._mini_batch_step,
-            self.device,
-            enabled=graph and not self.is_multi_gpu,
-            remedy="start the run with --set algo.ppo.update_graph=false, or run it with --eager",
-        )
+        self.mini_batch_step: Callable[[], None] = self._mini_batch_step  # or its replay from a graph
 
     def update(self) -> dict[str, float]:
         """rsl_rl's update: `num_learning_epochs` passes over one random order of the rollout in

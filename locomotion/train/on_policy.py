@@ -24,16 +24,13 @@ from locomotion.train.logger import EpisodeReturns, ProgressLogger, RunWriter
 from locomotion.train.vecenv import RslRlVecEnv
 
 
-def _runner_cfg(task: TaskConfig, graph: bool) -> dict[str, Any]:
-    """rsl_rl's runner dict: PPO's part (`rsl_rl_cfg`, its update replayed from a graph or not) and
-    the loop's, our logger among it."""
-    cfg = rsl_rl_cfg(task)
-    cfg["algorithm"]["graph"] = graph and task.algo.ppo.update_graph
+def _runner_cfg(task: TaskConfig) -> dict[str, Any]:
+    """rsl_rl's runner dict: PPO's part (`rsl_rl_cfg`) and the loop's, our logger among it."""
     loop = {
         "save_interval": task.algo.ppo.save_interval,
         "logger": {"class_name": f"{RunWriter.__module__}:RunWriter"},
     }
-    return cfg | loop
+    return rsl_rl_cfg(task) | loop
 
 
 class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
@@ -59,7 +56,7 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
         log_git_diff: bool = False,
     ):
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks in full
-            super().__init__(env, _runner_cfg(env.env.cfg, graph), log_dir=str(run_dir), device=device)
+            super().__init__(env, _runner_cfg(env.env.cfg), log_dir=str(run_dir), device=device)
         self.meta = checkpoint_meta(env.env, self.name)
         self.logger = ProgressLogger(
             log_dir=str(run_dir),
@@ -81,6 +78,14 @@ class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
         self.obs = env.get_observations().clone()  # the policy's input, written in place every step
         self._non_finite = torch.zeros((), dtype=torch.bool, device=device)
         self.policy_step = CapturedStep(self._policy_step, device, [env.env.generator], enabled=graph)
+        # NCCL's collectives inside a capture are untested here: updates across GPUs stay eager
+        replay_update = graph and env.env.cfg.algo.ppo.update_graph and not self.alg.is_multi_gpu
+        self.alg.mini_batch_step = CapturedStep(
+            self.alg.mini_batch_step,
+            device,
+            enabled=replay_update,
+            remedy="start the run with --set algo.ppo.update_graph=false, or run it with --eager",
+        )
 
     def _policy_step(self) -> None:
         """Act on `obs`, step every env, store the transition (with rsl_rl's timeout bootstrap)."""

@@ -26,6 +26,7 @@ from locomotion.algos.ppo import (
 )
 from locomotion.config import load_task
 from locomotion.errors import UserInputError
+from locomotion.sim.capture import CapturedStep
 
 NUM_ENVS, NUM_STEPS, NUM_ACTIONS = 3, 4, 2
 # every PPO setting away from its default (but obs_normalization, which the update test below
@@ -155,10 +156,9 @@ def test_the_rollout_buffer_stores_what_rsl_rls_storage_stores_and_starts_over_w
     torch.testing.assert_close(buffer.actions[1], plain.actions[1], rtol=0, atol=0)
 
 
-def new_algorithm(device: str = "cpu", graph: bool = False, **changes) -> PPO:
+def new_algorithm(device: str = "cpu", **changes) -> PPO:
     env = types.SimpleNamespace(num_envs=NUM_ENVS, num_actions=NUM_ACTIONS)
     cfg = rsl_rl_cfg(task(compile=False, num_mini_batches=2, **changes)) | {"multi_gpu": None}
-    cfg["algorithm"]["graph"] = graph
     return PPO.construct_algorithm(observations().to(device), env, cfg, device)
 
 
@@ -380,7 +380,8 @@ def test_updates_replayed_from_cuda_graphs_equal_eager_ones_and_never_wait_for_t
     runs = []
     for graph in (False, True):
         torch.manual_seed(0)
-        algorithm = new_algorithm("cuda", graph, schedule="adaptive", desired_kl=1e-3, clip_param=0.002)
+        algorithm = new_algorithm("cuda", schedule="adaptive", desired_kl=1e-3, clip_param=0.002)
+        algorithm.mini_batch_step = CapturedStep(algorithm.mini_batch_step, "cuda", enabled=graph)
         losses = []
         for _ in range(3):  # 12 mini-batch steps: 2 of warm-up, the recorded one, 9 replays
             rollout(algorithm)

@@ -4,6 +4,8 @@ networks and their observation normalizers between rollouts."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 import locomotion.train.off_policy
@@ -25,7 +27,13 @@ ROLLOUTS = 3
 def ppo_rollouts(tmp_path, graph: bool) -> tuple[list[dict[str, torch.Tensor]], dict]:
     """Three rollouts of PPO with an update after each; what the storage held after each."""
     torch.manual_seed(0)  # the networks, and the actions they sample
-    env = LocomotionEnv(busy("go1-flat"), NUM_ENVS, device="cpu", seed=3)
+    # the update stays eager: the CPU's Adam reads its step count on the host (on CUDA it does not,
+    # and tests/algos/test_ppo.py replays the update from a CUDA graph)
+    task = busy("go1-flat")
+    task = dataclasses.replace(
+        task, algo=dataclasses.replace(task.algo, ppo=dataclasses.replace(task.algo.ppo, update_graph=False))
+    )
+    env = LocomotionEnv(task, NUM_ENVS, device="cpu", seed=3)
     runner = OnPolicyRunner(RslRlVecEnv(env), tmp_path, "cpu", deadline=None, graph=graph)
     storage = runner.alg.storage
     held = []

@@ -4,6 +4,7 @@ non-finite env output, the time budget and a signal, the checkout's state, and r
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 
 import pytest
@@ -11,6 +12,7 @@ import rsl_rl.utils.logger
 import torch
 
 import locomotion
+import locomotion.train.on_policy
 from locomotion.checked_dataclasses import to_dict
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
@@ -18,7 +20,7 @@ from locomotion.errors import UserInputError
 from locomotion.train.checkpoint import checkpoint_meta, load_checkpoint
 from locomotion.train.interrupt import Interrupt, Interrupted
 from locomotion.train.logger import BudgetReached, read_metrics
-from locomotion.train.on_policy import OnPolicyRunner, _runner_cfg
+from locomotion.train.on_policy import OnPolicyRunner
 from locomotion.train.vecenv import RslRlVecEnv
 from tests.train.conftest import record_inputs
 
@@ -54,10 +56,27 @@ def test_the_adapter_has_what_rsl_rl_s_vecenv_declares(ppo_env):
     ("graph", "update_graph", "replayed"), [(True, True, True), (True, False, False), (False, True, False)]
 )
 def test_the_update_replays_from_a_graph_with_the_rollout_unless_the_task_says_not(
-    graph, update_graph, replayed
+    graph, update_graph, replayed, ppo_env, tmp_path, monkeypatch
 ):
-    task = load_task("go1-flat", (f"algo.ppo.update_graph={str(update_graph).lower()}",))
-    assert _runner_cfg(task, graph)["algorithm"]["graph"] is replayed
+    made = {}
+
+    def captured_step(fn, device, generators=(), enabled=True, remedy=""):
+        made[fn.__name__] = enabled, remedy
+        return fn
+
+    monkeypatch.setattr(locomotion.train.on_policy, "CapturedStep", captured_step)
+    settings = dataclasses.replace(ppo_env.cfg.algo.ppo, update_graph=update_graph)
+    monkeypatch.setattr(
+        ppo_env,
+        "cfg",
+        dataclasses.replace(ppo_env.cfg, algo=dataclasses.replace(ppo_env.cfg.algo, ppo=settings)),
+    )
+    ppo_runner(ppo_env, tmp_path, graph=graph)
+    assert made["_policy_step"][0] is graph
+    assert made["_mini_batch_step"] == (
+        replayed,
+        "start the run with --set algo.ppo.update_graph=false, or run it with --eager",
+    )
 
 
 def test_the_loop_saves_every_interval_and_the_last_and_logs_each_iteration(
