@@ -45,8 +45,9 @@ def add_eager_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--eager",
         action="store_true",
-        help="launch each policy step's kernels one by one instead of replaying it as a CUDA graph "
-        "(slower; the reference the graph is tested against, and a way to debug a new term)",
+        help="launch each policy step's (and PPO update step's) kernels one by one instead of replaying "
+        "them as CUDA graphs (slower; the reference the graphs are tested against, and a way to debug "
+        "a new term)",
     )
 
 

@@ -23,6 +23,6 @@ class TrainRequest:
     minutes: float | None
     resume: bool = False
     algo: str = DEFAULT_ALGORITHM  # a name in locomotion.algos.ALGORITHMS
-    graph: bool = True  # replay each policy step from CUDA graphs (on CUDA); False: eager
+    graph: bool = True  # replay policy steps (and PPO's update steps) from CUDA graphs; False: eager
     log_git_diff: bool = False  # rsl_rl's git/<repo>.diff of the code's repositories (PPO)
     logging: LoggerSettings = field(default_factory=LoggerSettings)  # TensorBoard or W&B, beside metrics.csv
