@@ -5,7 +5,7 @@ one update, for a task at a given env count (CUDA).
     PYTHONPATH=BASELINE python tools/profile_update.py go1-flat    # the same for another checkout
 
 `--graph` replays the update's mini-batch steps from a CUDA graph, as training does (checkouts
-from before it have no such option).
+whose PPO has no replayable step, 6584057 among them, are refused).
 It drives rsl_rl's algorithm directly (act, env step, process_env_step, compute_returns, update), as
 both this commit and earlier ones can, so that two checkouts compare on one machine. Prints the
 medians, then the profiler's ops sorted by host time and by device time, and the count of CUDA
@@ -57,9 +57,11 @@ def main() -> None:
     with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks
         alg = OnPolicyRunner(vecenv, cfg, log_dir=None, device="cuda:0").alg
     if args.graph:  # as training replays them
-        from locomotion.sim.capture import CapturedStep  # not in every checkout
+        if not hasattr(alg, "mini_batch_step"):
+            parser.error("--graph: this checkout's PPO update has no step to replay")
+        from locomotion.sim.capture import CapturedStep
 
-        alg.mini_batch_step = CapturedStep(alg.mini_batch_step, "cuda:0")
+        alg.mini_batch_step = CapturedStep(alg.mini_batch_step, "cuda:0", remedy="drop --graph")
     obs = vecenv.get_observations().clone()
 
     def collect() -> None:

@@ -45,9 +45,9 @@ def add_eager_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--eager",
         action="store_true",
-        help="launch each policy step's (and PPO update step's) kernels one by one instead of replaying "
-        "them as CUDA graphs (slower; the reference the graphs are tested against, and a way to debug "
-        "a new term)",
+        help="launch each policy step's kernels (in training, PPO's update steps' too) one by one instead "
+        "of replaying them as CUDA graphs (slower; the reference the graphs are tested against, and a "
+        "way to debug a new term)",
     )
 
 

@@ -1,5 +1,6 @@
 """PPO's training loop: rsl_rl's OnPolicyRunner, with atomic, self-describing checkpoints, our
-progress logger, and a rollout whose policy steps replay from CUDA graphs."""
+progress logger, and a rollout whose policy steps, like the update's mini-batch steps, replay from
+CUDA graphs."""
 
 from __future__ import annotations
 
@@ -35,8 +36,8 @@ def _runner_cfg(task: TaskConfig) -> dict[str, Any]:
 
 class OnPolicyRunner(rsl_rl.runners.OnPolicyRunner):
     """OnPolicyRunner whose checkpoints are atomic and self-describing, with our progress logger, and
-    whose rollout replays each policy step (act, env step, store) from CUDA graphs, as PPO's update
-    does each mini-batch step.
+    whose rollout replays each policy step (act, env step, store) from CUDA graphs, and PPO's update
+    each mini-batch step.
 
     rsl_rl's own loop waits for the GPU at every step (its NaN check and episode bookkeeping read
     values back to the host), so ours keeps those on the device and reads them once per iteration.

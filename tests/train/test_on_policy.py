@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import signal
+import types
 
 import pytest
 import rsl_rl.utils.logger
@@ -53,29 +54,36 @@ def test_the_adapter_has_what_rsl_rl_s_vecenv_declares(ppo_env):
 
 
 @pytest.mark.parametrize(
-    ("graph", "update_graph", "replayed"), [(True, True, True), (True, False, False), (False, True, False)]
+    ("graph", "update_graph", "gpus", "replayed"),
+    [(True, True, 1, True), (True, False, 1, False), (False, True, 1, False), (True, True, 2, False)],
 )
-def test_the_update_replays_from_a_graph_with_the_rollout_unless_the_task_says_not(
-    graph, update_graph, replayed, ppo_env, tmp_path, monkeypatch
+def test_the_update_replays_from_a_graph_with_the_rollout_unless_the_task_or_gpus_say_not(
+    graph, update_graph, gpus, replayed, ppo_env, tmp_path, monkeypatch
 ):
     made = {}
 
     def captured_step(fn, device, generators=(), enabled=True, remedy=""):
-        made[fn.__name__] = enabled, remedy
-        return fn
+        made[fn.__name__] = types.SimpleNamespace(fn=fn, enabled=enabled, remedy=remedy)
+        return made[fn.__name__]
+
+    def as_rank_0_of(self) -> None:  # what the algorithm is told of the ranks, without a process group
+        self.gpu_world_size, self.gpu_global_rank, self.is_distributed = gpus, 0, False
+        self.cfg["multi_gpu"] = {"global_rank": 0, "world_size": gpus} if gpus > 1 else None
 
     monkeypatch.setattr(locomotion.train.on_policy, "CapturedStep", captured_step)
+    monkeypatch.setattr(OnPolicyRunner, "_configure_multi_gpu", as_rank_0_of)
     settings = dataclasses.replace(ppo_env.cfg.algo.ppo, update_graph=update_graph)
     monkeypatch.setattr(
         ppo_env,
         "cfg",
         dataclasses.replace(ppo_env.cfg, algo=dataclasses.replace(ppo_env.cfg.algo, ppo=settings)),
     )
-    ppo_runner(ppo_env, tmp_path, graph=graph)
-    assert made["_policy_step"][0] is graph
-    assert made["_mini_batch_step"] == (
-        replayed,
-        "start the run with --set algo.ppo.update_graph=false, or run it with --eager",
+    runner = ppo_runner(ppo_env, tmp_path, graph=graph)
+    assert runner.policy_step is made["_policy_step"] and made["_policy_step"].enabled is graph
+    update_step = made["_mini_batch_step"]
+    assert runner.alg.mini_batch_step is update_step and update_step.enabled is replayed
+    assert (
+        update_step.remedy == "start the run with --set algo.ppo.update_graph=false, or run it with --eager"
     )
 
 
