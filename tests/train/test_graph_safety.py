@@ -1,11 +1,13 @@
 """The training loops' collection steps, replayed as a CUDA graph replays them (emulated on the CPU,
 see tests/graph_replay.py), collect exactly what eager collection collects, through updates of the
-networks and their observation normalizers between rollouts."""
+networks and their observation normalizers between rollouts; on a GPU, PPO's loop trains through
+its own recorded steps."""
 
 from __future__ import annotations
 
 import dataclasses
 
+import pytest
 import torch
 
 import locomotion.train.off_policy
@@ -82,3 +84,30 @@ def test_td3_collection_replayed_from_a_graph_equals_eager_collection(tmp_path, 
     assert replayed_logs == eager_logs
     assert "Loss/critic" in eager_logs[-1]  # the buffer filled and the learner updated from it
     torch.testing.assert_close(replayed_weights, eager_weights, rtol=0, atol=0)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graphs need a GPU")
+def test_on_a_gpu_the_loop_collects_and_learns_through_its_own_replayed_steps(tmp_path):
+    """The runner's own CapturedSteps, not stand-ins: recorded in the first iterations, each replay
+    then collects into the runner's storage without a host sync and trains the runner's networks."""
+    torch.manual_seed(0)
+    env = LocomotionEnv(busy("go1-flat"), NUM_ENVS, device="cuda", seed=3)
+    runner = OnPolicyRunner(RslRlVecEnv(env), tmp_path, "cuda", deadline=None)
+    runner.learn(3)  # the first rollout records the policy step, the first update the mini-batch step
+    assert runner.policy_step.captured and runner.alg.mini_batch_step.captured
+    storage = runner.alg.storage
+    actions = storage.actions.clone()
+    networks = [*runner.alg.actor.parameters(), *runner.alg.critic.parameters()]
+    weights = [p.detach().clone() for p in networks]
+    with torch.inference_mode():
+        torch.cuda.set_sync_debug_mode("error")
+        try:
+            for _ in range(runner.cfg["num_steps_per_env"]):
+                runner.policy_step()
+        finally:
+            torch.cuda.set_sync_debug_mode("default")
+        runner.alg.compute_returns(runner.obs)
+    assert not torch.equal(storage.actions, actions) and torch.isfinite(storage.returns).all()
+    runner.alg.update()
+    for weight, before in zip(networks, weights, strict=True):
+        assert torch.isfinite(weight).all() and not torch.equal(weight, before)
