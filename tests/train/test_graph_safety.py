@@ -89,25 +89,32 @@ def test_td3_collection_replayed_from_a_graph_equals_eager_collection(tmp_path, 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graphs need a GPU")
 def test_on_a_gpu_the_loop_collects_and_learns_through_its_own_replayed_steps(tmp_path):
     """The runner's own CapturedSteps, not stand-ins: recorded in the first iterations, each replay
-    then collects into the runner's storage without a host sync and trains the runner's networks."""
+    then steps the envs and writes the next row of the runner's storage without a host sync, and the
+    replayed update trains the runner's networks on that rollout."""
     torch.manual_seed(0)
     env = LocomotionEnv(busy("go1-flat"), NUM_ENVS, device="cuda", seed=3)
     runner = OnPolicyRunner(RslRlVecEnv(env), tmp_path, "cuda", deadline=None)
     runner.learn(3)  # the first rollout records the policy step, the first update the mini-batch step
     assert runner.policy_step.captured and runner.alg.mini_batch_step.captured
-    storage = runner.alg.storage
+    storage, steps = runner.alg.storage, runner.cfg["num_steps_per_env"]
     actions = storage.actions.clone()
     networks = [*runner.alg.actor.parameters(), *runner.alg.critic.parameters()]
     weights = [p.detach().clone() for p in networks]
     with torch.inference_mode():
         torch.cuda.set_sync_debug_mode("error")
         try:
-            for _ in range(runner.cfg["num_steps_per_env"]):
+            for _ in range(steps):
                 runner.policy_step()
         finally:
             torch.cuda.set_sync_debug_mode("default")
         runner.alg.compute_returns(runner.obs)
-    assert not torch.equal(storage.actions, actions) and torch.isfinite(storage.returns).all()
+    assert int(storage.index) == steps  # one row per replay
+    assert (storage.actions != actions).flatten(1).any(1).all()  # every row written anew
+    for group, obs in storage.observations.items():  # the envs moved between the rows
+        assert (obs[1:] != obs[:-1]).flatten(1).any(1).all(), group
+    torch.testing.assert_close(runner.obs.to_dict(), env.obs.to_dict())  # the policy reads the envs' last
+    assert torch.isfinite(storage.returns).all()
     runner.alg.update()
+    assert torch.equal(runner.alg._rollout["actions"], storage.actions.flatten(0, 1))  # learned from it
     for weight, before in zip(networks, weights, strict=True):
         assert torch.isfinite(weight).all() and not torch.equal(weight, before)
