@@ -59,7 +59,7 @@ def main() -> None:
     if args.graph:  # as training replays them
         if not hasattr(alg, "mini_batch_step"):
             parser.error("--graph: this checkout's PPO update has no step to replay")
-        from locomotion.sim.capture import CapturedStep
+        from locomotion.sim.capture import CapturedStep  # here: older checkouts have no such module
 
         alg.mini_batch_step = CapturedStep(alg.mini_batch_step, "cuda:0", remedy="drop --graph")
     obs = vecenv.get_observations().clone()
