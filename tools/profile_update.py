@@ -1,5 +1,6 @@
-"""Where PPO's time goes: collection and update seconds per iteration, and a torch.profiler table of
-one update, for a task at a given env count (CUDA).
+"""Where PPO's time goes: collection and update seconds per iteration, a torch.profiler table of
+one update, and one rollout's GPU time split between the simulator's Warp kernels and the torch
+kernels around them, for a task at a given env count (CUDA).
 
     python tools/profile_update.py go1-flat [--num-envs 4096] [--iterations 5] [--rows 40] [--graph]
     PYTHONPATH=BASELINE python tools/profile_update.py go1-flat    # the same for another checkout
@@ -9,7 +10,8 @@ whose PPO has no replayable step, 6584057 among them, are refused).
 It drives rsl_rl's algorithm directly (act, env step, process_env_step, compute_returns, update), as
 both this commit and earlier ones can, so that two checkouts compare on one machine. Prints the
 medians, then the profiler's ops sorted by host time and by device time, and the count of CUDA
-kernels one update launches.
+kernels one update launches. The rollout runs eagerly here; a captured policy step replays the same
+kernels, so their GPU time is what training's replay spends.
 """
 
 from __future__ import annotations
@@ -36,6 +38,15 @@ except ModuleNotFoundError:  # checkouts from before it moved to locomotion.algo
 
 # the host calls that launch a CUDA kernel (the profiler's GPU events also count copies and memsets)
 KERNEL_LAUNCHES = {"cudaLaunchKernel", "cudaLaunchKernelExC", "cuLaunchKernel", "cuLaunchKernelEx"}
+WARP_KERNEL_SUFFIX = "_cuda_kernel_forward"  # how Warp names every kernel it generates
+
+
+def gpu_time_split(prof: profile) -> tuple[tuple[float, int], tuple[float, int]]:
+    """(milliseconds, count) of the GPU work in Warp's kernels, and in every other kernel and copy."""
+    gpu = [e for e in prof.events() if e.device_type == torch.autograd.DeviceType.CUDA]
+    warp = [e.device_time_total for e in gpu if e.name.endswith(WARP_KERNEL_SUFFIX)]
+    rest = [e.device_time_total for e in gpu if not e.name.endswith(WARP_KERNEL_SUFFIX)]
+    return (sum(warp) / 1e3, len(warp)), (sum(rest) / 1e3, len(rest))
 
 
 def main() -> None:
@@ -85,7 +96,9 @@ def main() -> None:
         collect()
         alg.update()
     times = [(timed(collect), timed(alg.update)) for _ in range(args.iterations)]
-    collect()
+    with profile(activities=[ProfilerActivity.CUDA]) as rollout_prof:
+        collect()
+        torch.cuda.synchronize()
     with profile(activities=[ProfilerActivity.CPU, ProfilerActivity.CUDA]) as prof:
         alg.update()
         torch.cuda.synchronize()
@@ -94,6 +107,14 @@ def main() -> None:
     graphs = sum(a.count for a in averages if a.key == "cudaGraphLaunch")
     print(averages.table(sort_by="self_cpu_time_total", row_limit=args.rows))
     print(averages.table(sort_by="self_device_time_total", row_limit=args.rows))
+    print(rollout_prof.key_averages().table(sort_by="self_device_time_total", row_limit=args.rows))
+    (warp_ms, warp_count), (torch_ms, torch_count) = gpu_time_split(rollout_prof)
+    steps = cfg["num_steps_per_env"]
+    print(
+        f"one rollout of {steps} policy steps: {warp_ms:.1f} ms of GPU time in {warp_count} Warp kernels "
+        f"(the simulator), {torch_ms:.1f} ms in {torch_count} other kernels and copies "
+        f"({torch_count / steps:.0f} and {torch_ms / steps:.2f} ms per step)"
+    )
     collection, update = (statistics.median(t) for t in zip(*times, strict=True))
     mode = "graph" if args.graph else "eager"
     print(
