@@ -42,6 +42,31 @@ def test_matches_c_mujoco_under_random_pd_targets(robot_scene, device):
     assert worst > 0  # the comparison really ran on two engines
 
 
+def test_sensors_after_a_decimated_step_are_c_mujocos_after_its_last_substep(robot_scene, device):
+    """Sensors are skipped in all but a step's last substep: what they read after it (foot contacts
+    and forces, foot positions and velocities, fall contacts) is what C MuJoCo's sensors read after
+    the same substeps, each computing them."""
+    model, decimation = robot_scene.model, 4
+    sim = BatchedSim(robot_scene, NUM_WORLDS, device=device, decimation=decimation)
+    datas = [mujoco.MjData(model) for _ in range(NUM_WORLDS)]
+    for data in datas:
+        data.qpos[:] = robot_scene.home_qpos
+    generator = torch.Generator().manual_seed(3)
+    contact = robot_scene.sensors["foot_contact"]
+    for _ in range(10):
+        targets = _random_targets(robot_scene, generator, NUM_WORLDS)
+        sim.ctrl.copy_(targets)
+        sim.step()
+        for w, data in enumerate(datas):
+            data.ctrl[:] = targets[w].numpy()
+            mujoco.mj_step(model, data, decimation)
+            sensors = sim.sensordata[w].cpu().numpy()
+            np.testing.assert_allclose(sensors, data.sensordata, atol=0.05, rtol=0.01)
+            found = slice(contact.adr, contact.stop, contact.width)
+            np.testing.assert_array_equal(sensors[found], data.sensordata[found])
+    assert (sim.sensordata[:, found] > 0).any()  # the feet touched the ground: forces were compared
+
+
 def test_graph_replay_equals_direct_stepping_with_targets_changed_in_place(go1_scene, device):
     graphed = BatchedSim(go1_scene, NUM_WORLDS, device=device)
     direct = BatchedSim(go1_scene, NUM_WORLDS, device=device, graph=False)
