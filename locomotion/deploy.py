@@ -334,6 +334,43 @@ def rotate_inverse(quat: np.ndarray, vec: np.ndarray) -> np.ndarray:
 Array = Any  # numpy arrays here; the env passes torch tensors [N, nj] to the same function
 
 
+SAFETY_CONSTRAINTS = ("velocity", "position", "effort")  # `safe_intervals`' keys, in the order clipped
+
+
+def safe_intervals(
+    q: Array,
+    qd: Array,
+    previous: Array,
+    limits: tuple[Array, Array, Array, Array],
+    kp: Array,
+    kd: Array,
+    safety: Safety,
+    dt: float,
+) -> dict[str, tuple[Array, Array]]:
+    """Each constraint's interval (low, high) of q* per joint, by name, in the order `safe_target`
+    clips into them (the derivation: `locomotion/sim/safety.py`).
+
+    q, q̇: the joints' state; `previous`: the target applied last step (q itself after a reset);
+    `limits`: (q_lo, q_hi, v_max, τ_max), ±inf where a joint has none; kp, kd: the PD gains; dt: T,
+    the policy period. Every operation is elementwise and written once for numpy and torch alike.
+    """
+    q_low, q_high, v_max, tau_max = limits
+    alpha_q, alpha_v = safety.position_alpha, safety.velocity_alpha
+    error = q - previous  # e = q − q*_prev: a load holding the joint off its target
+    drift = (1 - alpha_v) * qd
+    coast = q - dt * qd
+    # V: q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max]
+    velocity = (q + dt * (drift - alpha_v * v_max), q + dt * (drift + alpha_v * v_max))
+    # P: q* ∈ [q + α_q (q_lo − q) − T q̇ − min(e, 0), q + α_q (q_hi − q) − T q̇ − max(e, 0)]
+    position = (
+        coast + alpha_q * (q_low - q) - error.clip(max=0),
+        coast + alpha_q * (q_high - q) - error.clip(min=0),
+    )
+    # E: q* ∈ q + [(kd q̇ − τ_max) / kp, (kd q̇ + τ_max) / kp]
+    effort = (q + (kd * qd - tau_max) / kp, q + (kd * qd + tau_max) / kp)
+    return dict(zip(SAFETY_CONSTRAINTS, (velocity, position, effort), strict=True))
+
+
 def safe_target(
     target: Array,
     q: Array,
@@ -345,25 +382,15 @@ def safe_target(
     safety: Safety,
     dt: float,
 ) -> Array:
-    """The safe PD target nearest to q* `target`, per joint (the derivation: `locomotion/sim/safety.py`).
+    """The safe PD target nearest to q* `target`, per joint (the arguments: `safe_intervals`)."""
+    return clip_into(target, safe_intervals(q, qd, previous, limits, kp, kd, safety, dt))
 
-    q, q̇: the joints' state; `previous`: the target applied last step (q itself after a reset);
-    `limits`: (q_lo, q_hi, v_max, τ_max), ±inf where a joint has none; kp, kd: the PD gains; dt: T,
-    the policy period. Every operation is elementwise and written once for numpy and torch alike.
-    """
-    q_low, q_high, v_max, tau_max = limits
-    alpha_q, alpha_v = safety.position_alpha, safety.velocity_alpha
-    error = q - previous  # e = q − q*_prev: a load holding the joint off its target
-    # V: q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max]
-    drift = (1 - alpha_v) * qd
-    safe = target.clip(q + dt * (drift - alpha_v * v_max), q + dt * (drift + alpha_v * v_max))
-    # P: q* ∈ [q + α_q (q_lo − q) − T q̇ − min(e, 0), q + α_q (q_hi − q) − T q̇ − max(e, 0)]
-    coast = q - dt * qd
-    safe = safe.clip(
-        coast + alpha_q * (q_low - q) - error.clip(max=0), coast + alpha_q * (q_high - q) - error.clip(min=0)
-    )
-    # E: q* ∈ q + [(kd q̇ − τ_max) / kp, (kd q̇ + τ_max) / kp]
-    return safe.clip(q + (kd * qd - tau_max) / kp, q + (kd * qd + tau_max) / kp)
+
+def clip_into(target: Array, intervals: dict[str, tuple[Array, Array]]) -> Array:
+    """`target` clipped into each interval in turn: where they do not meet, the last wins."""
+    for low, high in intervals.values():
+        target = target.clip(low, high)
+    return target
 
 
 # --- the scene ----------------------------------------------------------------------------------

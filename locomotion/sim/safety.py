@@ -47,7 +47,7 @@ import numpy as np
 import torch
 
 from locomotion.config import SafetyConfig
-from locomotion.deploy import Safety, safe_target
+from locomotion.deploy import SAFETY_CONSTRAINTS, Safety, clip_into, safe_intervals
 from locomotion.errors import UserInputError
 from locomotion.sim.scene import Scene
 
@@ -87,7 +87,8 @@ class SafetyFilter:
         )
         self._limits = (low, high, velocity, effort)
         self.applied = self._joint_pos().clone()  # q*_prev [N, nj]
-        self._sums = torch.zeros(2, device=device)  # Σ over steps of the share changed, mean |Δq*|
+        # Σ over steps of the share changed, the mean |Δq*|, and the share outside each constraint
+        self._sums = torch.zeros(2 + len(SAFETY_CONSTRAINTS), device=device)
         self._steps = torch.zeros((), device=device)
 
     def _joint_pos(self) -> torch.Tensor:
@@ -98,10 +99,12 @@ class SafetyFilter:
         sim = self._sim
         kp, kd = sim.actuator_gainprm[..., 0], -sim.actuator_biasprm[..., 2]  # τ = kp q* − kp q − kd q̇
         q, qd = self._joint_pos(), sim.qvel[:, self._dof_adr]
-        safe = safe_target(targets, q, qd, self.applied, self._limits, kp, kd, self._spec, self._dt)
+        intervals = safe_intervals(q, qd, self.applied, self._limits, kp, kd, self._spec, self._dt)
+        safe = clip_into(targets, intervals)
         self.applied.copy_(safe)
         change = (safe - targets).abs()
-        self._sums += torch.stack([(change > 0).float().mean(), change.mean()])
+        outside = [((targets < low) | (targets > high)).float().mean() for low, high in intervals.values()]
+        self._sums += torch.stack([(change > 0).float().mean(), change.mean(), *outside])
         self._steps += 1
         return safe
 
@@ -111,8 +114,11 @@ class SafetyFilter:
 
     def log(self) -> dict[str, torch.Tensor]:
         """Since the last call, 0-d on the device: `Safety/intervention_rate`, the share of joint
-        targets the filter changed, and `Safety/mean_correction`, the mean |q*_safe − q*| (rad)."""
-        rate, correction = self._sums / self._steps.clamp(min=1)
+        targets the filter changed; `Safety/mean_correction`, the mean |q*_safe − q*| (rad); and
+        `Safety/outside_<constraint>`, the share of the policy's targets outside that constraint's
+        interval (which barrier binds: a target may be outside several)."""
+        means = self._sums / self._steps.clamp(min=1)
         self._sums.zero_()
         self._steps.zero_()
-        return {"Safety/intervention_rate": rate, "Safety/mean_correction": correction}
+        names = ["intervention_rate", "mean_correction", *(f"outside_{c}" for c in SAFETY_CONSTRAINTS)]
+        return {f"Safety/{name}": mean for name, mean in zip(names, means, strict=True)}

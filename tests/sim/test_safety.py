@@ -98,6 +98,31 @@ def test_under_random_actions_no_joint_leaves_its_range():
     assert unfiltered > 0.1 and not any(key.startswith("Safety/") for key in log)  # the test can fail
 
 
+def test_the_log_says_which_constraint_each_target_was_outside():
+    env = LocomotionEnv(load_task("go1-flat", ("safety.enabled=true",)), 2, device="cpu", seed=0)
+    q = env.state.joint_pos.clone()  # just reset: at rest, q*_prev = q, and every interval holds q
+    targets = q.clone()
+    # env 0's FR thigh, 0.35 up: past V's T α_v v_max = 0.02 · 0.5 · 30.1 = 0.301, inside P (about
+    # 0.2 · 3.6 below its top) and E (23.7 N·m / kp, kp ≤ 38.5)
+    targets[0, 1] += 0.35
+    targets[1, 0] += 10.0  # env 1's FR hip: past all three; P's top q + 0.2 (0.863 − q) is the lowest
+    env.safety.log()  # forget the steps before
+    env.safety(targets)
+    log = {name: float(value) for name, value in env.safety.log().items()}
+    n = targets.numel()
+    hip_top = float(q[1, 0]) + 0.2 * (0.863 - float(q[1, 0]))
+    assert log == pytest.approx(
+        {
+            "Safety/intervention_rate": 2 / n,
+            "Safety/mean_correction": ((0.35 - 0.301) + (float(q[1, 0]) + 10.0 - hip_top)) / n,
+            "Safety/outside_velocity": 2 / n,
+            "Safety/outside_position": 1 / n,
+            "Safety/outside_effort": 1 / n,
+        },
+        rel=1e-4,
+    )
+
+
 def test_bad_settings_are_one_line():
     with pytest.raises(UserInputError, match=r"^safety.position_alpha must be in \(0, 1\], got 0.0$"):
         load_task("go1-flat", ("safety.position_alpha=0",))
