@@ -7,16 +7,17 @@ simulator and the learners load.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from locomotion.algos import DEFAULT_ALGORITHM
-from locomotion.config import TaskConfig, load_task
+from locomotion.config import AlgoConfig, TaskConfig, load_task
 from locomotion.env.terms import check_terms
 from locomotion.errors import UserInputError
 
 DONE = "done.json"
+ALGORITHM_TABLES = {field.name for field in fields(AlgoConfig)}  # the task's [algo.<name>] tables
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ class Ablation:
 
     def check(self) -> None:
         """Every variant's key, value and terms, then the finished runs: all before any training."""
-        check_variants(self.task_name, self.overrides, self.key, self.values)
+        check_variants(self.task_name, self.overrides, self.key, self.values, self.algo)
         self.check_finished_runs()
 
     def check_finished_runs(self) -> None:
@@ -69,8 +70,16 @@ def _variant_task(task_name: str, overrides: tuple[str, ...], key: str, value: s
     return load_task(task_name, (*overrides, f"{key}={value}"))
 
 
-def check_variants(task_name: str, overrides: tuple[str, ...], key: str, values: tuple[str, ...]) -> None:
+def check_variants(
+    task_name: str, overrides: tuple[str, ...], key: str, values: tuple[str, ...], algo: str
+) -> None:
     """Every variant's key, value and terms; unlike the finished runs, needs no device or env count."""
+    for setting in (key, *(override.partition("=")[0] for override in overrides)):
+        table = setting.split(".")[1] if setting.startswith("algo.") and setting.count(".") > 1 else algo
+        if table != algo and table in ALGORITHM_TABLES:
+            raise UserInputError(
+                f"{setting}: the runs train {algo} (--algo), which does not read algo.{table}"
+            )
     for value in values:
         check_terms(_variant_task(task_name, overrides, key, value))
 

@@ -359,16 +359,17 @@ def safe_intervals(
     error = q - previous  # e = q − q*_prev: a load holding the joint off its target
     drift = (1 - alpha_v) * qd
     coast = q - dt * qd
-    # V: q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max]
-    velocity = (q + dt * (drift - alpha_v * v_max), q + dt * (drift + alpha_v * v_max))
-    # P: q* ∈ [q + α_q (q_lo − q) − T q̇ − min(e, 0), q + α_q (q_hi − q) − T q̇ − max(e, 0)]
-    position = (
-        coast + alpha_q * (q_low - q) - error.clip(max=0),
-        coast + alpha_q * (q_high - q) - error.clip(min=0),
-    )
-    # E: q* ∈ q + [(kd q̇ − τ_max) / kp, (kd q̇ + τ_max) / kp]
-    effort = (q + (kd * qd - tau_max) / kp, q + (kd * qd + tau_max) / kp)
-    return dict(zip(SAFETY_CONSTRAINTS, (velocity, position, effort), strict=True))
+    return {
+        # V: q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max]
+        "velocity": (q + dt * (drift - alpha_v * v_max), q + dt * (drift + alpha_v * v_max)),
+        # P: q* ∈ [q + α_q (q_lo − q) − T q̇ − min(e, 0), q + α_q (q_hi − q) − T q̇ − max(e, 0)]
+        "position": (
+            coast + alpha_q * (q_low - q) - error.clip(max=0),
+            coast + alpha_q * (q_high - q) - error.clip(min=0),
+        ),
+        # E: q* ∈ q + [(kd q̇ − τ_max) / kp, (kd q̇ + τ_max) / kp]
+        "effort": (q + (kd * qd - tau_max) / kp, q + (kd * qd + tau_max) / kp),
+    }
 
 
 def safe_target(

@@ -1,6 +1,6 @@
 """Where PPO's time goes: collection and update seconds per iteration, a torch.profiler table of
-one update, and one rollout's GPU time split between the simulator's Warp kernels and the torch
-kernels around them, for a task at a given env count (CUDA).
+one update, and one rollout's GPU time split into the simulator's Warp kernels, memory operations
+and torch's kernels, for a task at a given env count (CUDA).
 
     python tools/profile_update.py go1-flat [--num-envs 4096] [--iterations 5] [--rows 40] [--graph]
     PYTHONPATH=BASELINE python tools/profile_update.py go1-flat    # the same for another checkout
@@ -41,12 +41,22 @@ KERNEL_LAUNCHES = {"cudaLaunchKernel", "cudaLaunchKernelExC", "cuLaunchKernel", 
 WARP_KERNEL_SUFFIX = "_cuda_kernel_forward"  # how Warp names every kernel it generates
 
 
-def gpu_time_split(prof: profile) -> tuple[tuple[float, int], tuple[float, int]]:
-    """(milliseconds, count) of the GPU work in Warp's kernels, and in every other kernel and copy."""
-    gpu = [e for e in prof.events() if e.device_type == torch.autograd.DeviceType.CUDA]
-    warp = [e.device_time_total for e in gpu if e.name.endswith(WARP_KERNEL_SUFFIX)]
-    rest = [e.device_time_total for e in gpu if not e.name.endswith(WARP_KERNEL_SUFFIX)]
-    return (sum(warp) / 1e3, len(warp)), (sum(rest) / 1e3, len(rest))
+def gpu_time_split(prof: profile) -> dict[str, tuple[float, int]]:
+    """(milliseconds, count) of the GPU work in Warp's generated kernels (the simulator's), in
+    memory operations of either library (memsets, fills, copies: names holding "mem"), and in the
+    other kernels (torch's)."""
+    milliseconds = dict.fromkeys(("warp", "memory", "torch"), 0.0)
+    counts = dict.fromkeys(milliseconds, 0)
+    for event in prof.events():
+        if event.device_type != torch.autograd.DeviceType.CUDA:
+            continue
+        if event.name.endswith(WARP_KERNEL_SUFFIX):
+            kind = "warp"
+        else:
+            kind = "memory" if "mem" in event.name.lower() else "torch"
+        milliseconds[kind] += event.device_time_total / 1e3
+        counts[kind] += 1
+    return {kind: (milliseconds[kind], counts[kind]) for kind in milliseconds}
 
 
 def main() -> None:
@@ -74,11 +84,12 @@ def main() -> None:
 
         alg.mini_batch_step = CapturedStep(alg.mini_batch_step, "cuda:0", remedy="drop --graph")
     obs = vecenv.get_observations().clone()
+    steps = int(cfg["num_steps_per_env"])
 
     def collect() -> None:
         nonlocal obs
         with torch.inference_mode():
-            for _ in range(cfg["num_steps_per_env"]):
+            for _ in range(steps):
                 actions = alg.act(obs)
                 next_obs, rewards, dones, extras = vecenv.step(actions)
                 alg.process_env_step(next_obs, rewards, dones, extras)
@@ -108,12 +119,12 @@ def main() -> None:
     print(averages.table(sort_by="self_cpu_time_total", row_limit=args.rows))
     print(averages.table(sort_by="self_device_time_total", row_limit=args.rows))
     print(rollout_prof.key_averages().table(sort_by="self_device_time_total", row_limit=args.rows))
-    (warp_ms, warp_count), (torch_ms, torch_count) = gpu_time_split(rollout_prof)
-    steps = cfg["num_steps_per_env"]
+    split = gpu_time_split(rollout_prof)
+    (warp_ms, warp_count), (memory_ms, memory_count), (torch_ms, torch_count) = split.values()
     print(
         f"one rollout of {steps} policy steps: {warp_ms:.1f} ms of GPU time in {warp_count} Warp kernels "
-        f"(the simulator), {torch_ms:.1f} ms in {torch_count} other kernels and copies "
-        f"({torch_count / steps:.0f} and {torch_ms / steps:.2f} ms per step)"
+        f"(the simulator), {memory_ms:.1f} ms in {memory_count} memsets, fills and copies, {torch_ms:.1f} "
+        f"ms in {torch_count} other kernels ({torch_count / steps:.0f}, {torch_ms / steps:.2f} ms a step)"
     )
     collection, update = (statistics.median(t) for t in zip(*times, strict=True))
     mode = "graph" if args.graph else "eager"

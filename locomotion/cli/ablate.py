@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> None:
     from locomotion.config import load_task
 
     key, values = parse_vary(args.vary)
-    check_variants(args.task, tuple(args.overrides), key, values)  # before the device's note
+    check_variants(args.task, tuple(args.overrides), key, values, args.algo)  # before the device's note
     task = load_task(args.task)
     out = args.out or Path("ablations") / task.name / key
     check_output_dir(out)

@@ -153,9 +153,11 @@ class BatchedSim:
         # would be overwritten unread (contact sensors' matching was 31 % of the simulator's GPU time).
         flags = self.model.opt.disableflags
         self.model.opt.disableflags = flags | mjw.DisableBit.SENSOR
-        for _ in range(self.decimation - 1):
-            mjw.step(self.model, self.data)
-        self.model.opt.disableflags = flags
+        try:
+            for _ in range(self.decimation - 1):
+                mjw.step(self.model, self.data)
+        finally:
+            self.model.opt.disableflags = flags
         mjw.step(self.model, self.data)
         # mj_step leaves xpos/xquat at the state before its integration; bring them up to qpos.
         mjw.kinematics(self.model, self.data)

@@ -129,6 +129,25 @@ _BAD_INPUT = [
     (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--set", "comands.x=1"], "key 'comands'", _HEAVY),
     (["ablate", "go1-flat", "--vary", f"{_BAD_TERM}=0.5,abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
     (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--out", "a_file"], _NOT_A_FOLDER, _HEAVY),
+    (
+        ["ablate", "go1-flat", "--vary", "algo.td3.twin_critics=true,false"],
+        "algo.td3.twin_critics: the runs train ppo (--algo), which does not read algo.td3",
+        _HEAVY,
+    ),
+    (
+        [
+            "ablate",
+            "go1-flat",
+            "--algo",
+            "ddpg",
+            "--vary",
+            "sim.decimation=2,4",
+            "--set",
+            "algo.td3.tau=0.01",
+        ],
+        "algo.td3.tau: the runs train ddpg (--algo), which does not read algo.td3",
+        _HEAVY,
+    ),
 ]
 # All in one fresh process, so a module stays loaded once imported: the torch-free cases come first.
 _RUN_IN_ORDER = """

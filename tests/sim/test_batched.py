@@ -53,6 +53,8 @@ def test_sensors_after_a_decimated_step_are_c_mujocos_after_its_last_substep(rob
         data.qpos[:] = robot_scene.home_qpos
     generator = torch.Generator().manual_seed(3)
     contact = robot_scene.sensors["foot_contact"]
+    # float32 against float64: within 5e-3 on the CPU; the GPU sums contact forces in other orders
+    tolerance = {"atol": 5e-3, "rtol": 1e-3} if device == "cpu" else {"atol": 0.05, "rtol": 0.01}
     for _ in range(10):
         targets = _random_targets(robot_scene, generator, NUM_WORLDS)
         sim.ctrl.copy_(targets)
@@ -61,7 +63,7 @@ def test_sensors_after_a_decimated_step_are_c_mujocos_after_its_last_substep(rob
             data.ctrl[:] = targets[w].numpy()
             mujoco.mj_step(model, data, decimation)
             sensors = sim.sensordata[w].cpu().numpy()
-            np.testing.assert_allclose(sensors, data.sensordata, atol=0.05, rtol=0.01)
+            np.testing.assert_allclose(sensors, data.sensordata, **tolerance)
             found = slice(contact.adr, contact.stop, contact.width)
             np.testing.assert_array_equal(sensors[found], data.sensordata[found])
     assert (sim.sensordata[:, found] > 0).any()  # the feet touched the ground: forces were compared

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from locomotion.config import load_task
-from locomotion.deploy import Safety, safe_target
+from locomotion.deploy import Safety, safe_intervals, safe_target
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 
@@ -68,34 +68,42 @@ def test_a_safe_target_is_never_changed_and_numpy_and_torch_agree():
     assert not np.array_equal(safe, target)  # it did change unsafe targets
     again = safe_target(safe, *state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T)
     np.testing.assert_array_equal(again, safe)  # a safe target comes back unchanged, bit for bit
-    inside = safe == target  # the random targets that were safe already
+    intervals = safe_intervals(*state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T).values()
+    inside = np.logical_and.reduce([(low <= target) & (target <= high) for low, high in intervals])
     assert inside.sum() > 100
+    np.testing.assert_array_equal(safe[inside], target[inside])  # inside every interval: unchanged
+    assert (safe[~inside] != target[~inside]).all()  # outside one: moved
     tensors = [torch.as_tensor(x) for x in (target, *state)]
     torch_safe = safe_target(*tensors, tuple(map(torch.as_tensor, limits)), 20.0, 1.0, SAFETY, T)
     np.testing.assert_allclose(torch_safe.numpy(), safe, rtol=0, atol=1e-12)
 
 
-def _random_walk(safety: bool, steps: int = 300, num_envs: int = 6):
-    """go1-flat under uniform random actions in ±20 (targets ±5 rad about the default pose)."""
-    task = load_task("go1-flat", (f"safety.enabled={str(safety).lower()}",))
-    env = LocomotionEnv(task, num_envs, device="cpu", seed=1)
+def _random_walk(safety: bool, steps: int = 300, num_envs: int = 6, task: str = "go1-flat", seed: int = 1):
+    """`task` under uniform random actions in ±20 (go1: targets ±5 rad about the default pose): the
+    worst excursion past a position limit (rad) and the worst |q̇| / v_max, after each step."""
+    env = LocomotionEnv(
+        load_task(task, (f"safety.enabled={str(safety).lower()}",)), num_envs, device="cpu", seed=seed
+    )
     low, high = env.state.joint_limits.T
+    v_max = torch.as_tensor(env.sim.scene.joints.velocity_limit, dtype=torch.float32)
     generator = torch.Generator().manual_seed(0)
-    worst = 0.0  # rad beyond a limit
+    worst, fastest = 0.0, 0.0
     for _ in range(steps):
         env.step(20 * (2 * torch.rand(num_envs, env.num_actions, generator=generator) - 1))
         q = env.state.joint_pos
         worst = max(worst, float(((low - q).clamp(min=0) + (q - high).clamp(min=0)).max()))
-    return worst, env.read_log()
+        fastest = max(fastest, float((env.state.joint_vel.abs() / v_max).max()))
+    return worst, fastest, env.read_log()
 
 
-def test_under_random_actions_no_joint_leaves_its_range():
-    worst, log = _random_walk(safety=True)
-    assert worst == 0.0
+def test_under_random_actions_no_joint_leaves_its_range_or_passes_its_velocity_limit():
+    worst, fastest, log = _random_walk(safety=True)
+    assert worst == 0.0 and fastest <= 1.0
     assert 0.5 < log["Safety/intervention_rate"] <= 1 and log["Safety/mean_correction"] > 0.5
     assert log["Perf/nan_resets"] == 0  # the filter's scalars join the others
-    unfiltered, log = _random_walk(safety=False, steps=100)
-    assert unfiltered > 0.1 and not any(key.startswith("Safety/") for key in log)  # the test can fail
+    unfiltered, too_fast, log = _random_walk(safety=False, steps=100)
+    assert unfiltered > 0.1 and too_fast > 1.0  # the test can fail
+    assert not any(key.startswith("Safety/") for key in log)
 
 
 def test_the_log_says_which_constraint_each_target_was_outside():
@@ -106,17 +114,19 @@ def test_the_log_says_which_constraint_each_target_was_outside():
     # 0.2 · 3.6 below its top) and E (23.7 N·m / kp, kp ≤ 38.5)
     targets[0, 1] += 0.35
     targets[1, 0] += 10.0  # env 1's FR hip: past all three; P's top q + 0.2 (0.863 − q) is the lowest
+    targets[0, 0] += 0.25  # env 0's FR hip: past P's top (about q + 0.15), inside V and E
     env.safety.log()  # forget the steps before
     env.safety(targets)
     log = {name: float(value) for name, value in env.safety.log().items()}
     n = targets.numel()
-    hip_top = float(q[1, 0]) + 0.2 * (0.863 - float(q[1, 0]))
+    hip_top = q[:, 0] + 0.2 * (0.863 - q[:, 0])
+    corrections = (0.35 - 0.301) + float(q[0, 0] + 0.25 - hip_top[0]) + float(q[1, 0] + 10.0 - hip_top[1])
     assert log == pytest.approx(
         {
-            "Safety/intervention_rate": 2 / n,
-            "Safety/mean_correction": ((0.35 - 0.301) + (float(q[1, 0]) + 10.0 - hip_top)) / n,
+            "Safety/intervention_rate": 3 / n,
+            "Safety/mean_correction": corrections / n,
             "Safety/outside_velocity": 2 / n,
-            "Safety/outside_position": 1 / n,
+            "Safety/outside_position": 2 / n,
             "Safety/outside_effort": 1 / n,
         },
         rel=1e-4,
