@@ -110,9 +110,9 @@ def test_the_log_says_which_constraint_each_target_was_outside():
     env = LocomotionEnv(load_task("go1-flat", ("safety.enabled=true",)), 2, device="cpu", seed=0)
     q = env.state.joint_pos.clone()  # just reset: at rest, q*_prev = q, and every interval holds q
     targets = q.clone()
-    # env 0's FR thigh, 0.35 up: past V's T α_v v_max = 0.02 · 0.5 · 30.1 = 0.301, inside P (about
+    # both envs' FR thigh, 0.35 up: past V's T α_v v_max = 0.02 · 0.5 · 30.1 = 0.301, inside P (about
     # 0.2 · 3.6 below its top) and E (23.7 N·m / kp, kp ≤ 38.5)
-    targets[0, 1] += 0.35
+    targets[:, 1] += 0.35
     targets[1, 0] += 10.0  # env 1's FR hip: past all three; P's top q + 0.2 (0.863 − q) is the lowest
     targets[0, 0] += 0.25  # env 0's FR hip: past P's top (about q + 0.15), inside V and E
     env.safety.log()  # forget the steps before
@@ -120,12 +120,12 @@ def test_the_log_says_which_constraint_each_target_was_outside():
     log = {name: float(value) for name, value in env.safety.log().items()}
     n = targets.numel()
     hip_top = q[:, 0] + 0.2 * (0.863 - q[:, 0])
-    corrections = (0.35 - 0.301) + float(q[0, 0] + 0.25 - hip_top[0]) + float(q[1, 0] + 10.0 - hip_top[1])
+    corrections = 2 * (0.35 - 0.301) + float(q[0, 0] + 0.25 - hip_top[0]) + float(q[1, 0] + 10.0 - hip_top[1])
     assert log == pytest.approx(
         {
-            "Safety/intervention_rate": 3 / n,
+            "Safety/intervention_rate": 4 / n,
             "Safety/mean_correction": corrections / n,
-            "Safety/outside_velocity": 2 / n,
+            "Safety/outside_velocity": 3 / n,
             "Safety/outside_position": 2 / n,
             "Safety/outside_effort": 1 / n,
         },
