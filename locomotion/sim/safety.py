@@ -1,6 +1,6 @@
 """A safety filter on PD targets: the least change of q* that keeps each joint inside its position
 and velocity limits (discrete-time control-barrier functions) and its PD torque inside the effort
-limit. The equations run in `locomotion.deploy.safe_target`, written once for numpy and torch, so
+limit. The equations run in `locomotion.deploy.safe_intervals`, written once for numpy and torch, so
 that the env (training, eval, play) and the export's plain-MuJoCo runner filter alike.
 
 Per joint, with T the policy period, q, q̇ the joint's state at a policy step k, q*_prev the target
@@ -36,7 +36,9 @@ give; position limits (end stops) outrank velocity limits (a rating). P alone is
 A joint without position or velocity limits gets ±inf there, so that constraint is void. The model
 is coarse (a soft PD lags its target and overshoots it), which the velocity and load terms absorb:
 under uniform random actions of ±20 on go1 no joint leaves its range (tests/sim/test_safety.py),
-where without the filter joints pass their limits by up to 1 rad (MuJoCo's limits are soft).
+where without the filter joints pass their limits by up to 1 rad (MuJoCo's limits are soft). It does
+not absorb g1's ankles, a stiff PD (kp 400) that saturates its 50 N·m within 0.125 rad of error and
+overshoots: under the same actions they pass their range by up to 0.12 rad (docs/BENCHMARKS.md).
 """
 
 from __future__ import annotations
