@@ -37,8 +37,8 @@ A joint without position or velocity limits gets ±inf there, so that constraint
 is coarse (a soft PD lags its target and overshoots it), which the velocity and load terms absorb:
 under uniform random actions of ±20 on go1 no joint leaves its range (tests/sim/test_safety.py),
 where without the filter joints pass their limits by up to 1 rad (MuJoCo's limits are soft). It does
-not absorb g1's ankles, a stiff PD (kp 400) that saturates its 50 N·m within 0.125 rad of error and
-overshoots: under the same actions they pass their range by up to 0.12 rad (docs/BENCHMARKS.md).
+not absorb g1's ankles, a stiff PD (kp 400) that saturates its 50 N·m within 0.125 rad of error:
+under the same actions they pass their range by up to 0.12 rad (docs/BENCHMARKS.md).
 """
 
 from __future__ import annotations
