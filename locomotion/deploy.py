@@ -372,23 +372,9 @@ def safe_intervals(
     }
 
 
-def safe_target(
-    target: Array,
-    q: Array,
-    qd: Array,
-    previous: Array,
-    limits: tuple[Array, Array, Array, Array],
-    kp: Array,
-    kd: Array,
-    safety: Safety,
-    dt: float,
-) -> Array:
-    """The safe PD target nearest to q* `target`, per joint (the arguments: `safe_intervals`)."""
-    return clip_into(target, safe_intervals(q, qd, previous, limits, kp, kd, safety, dt))
-
-
-def clip_into(target: Array, intervals: dict[str, tuple[Array, Array]]) -> Array:
-    """`target` clipped into each interval in turn: where they do not meet, the last wins."""
+def safe_target(target: Array, intervals: dict[str, tuple[Array, Array]]) -> Array:
+    """The safe PD target nearest to q* `target`, per joint: clipped into each of `safe_intervals`
+    in turn, so that where they do not meet the last (effort) wins."""
     for low, high in intervals.values():
         target = target.clip(low, high)
     return target
@@ -453,7 +439,7 @@ class Scene:
                 if not joint.kp > 0:
                     raise DeployError(f"{where}: safety.enabled needs kp > 0; joints[{i}].kp is {joint.kp}")
         self.kp, self.kd = np.array([j.kp for j in joints]), np.array([j.kd for j in joints])
-        self.limits = (  # (q_lo, q_hi, v_max, τ_max) of `safe_target`
+        self.limits = (  # (q_lo, q_hi, v_max, τ_max) of `safe_intervals`
             np.array([-math.inf if j.position_range is None else j.position_range[0] for j in joints]),
             np.array([math.inf if j.position_range is None else j.position_range[1] for j in joints]),
             np.array([math.inf if j.velocity_limit is None else j.velocity_limit for j in joints]),
@@ -618,9 +604,10 @@ class Controller:
             scene = self.scene
             q, qd = data.qpos[scene.qpos_adr], data.qvel[scene.dof_adr]
             previous = q if self._applied is None else self._applied
-            target = safe_target(
-                target, q, qd, previous, scene.limits, scene.kp, scene.kd, spec.safety, spec.control.policy_dt
+            intervals = safe_intervals(
+                q, qd, previous, scene.limits, scene.kp, scene.kd, spec.safety, spec.control.policy_dt
             )
+            target = safe_target(target, intervals)
         self._applied = target
         data.ctrl[self.scene.actuators] = target
         for _ in range(spec.control.decimation):

@@ -230,13 +230,13 @@ def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_expor
     raw["safety"] = {"enabled": True, "position_alpha": 0.3, "velocity_alpha": 0.4}
     (folder / "policy.json").write_text(json.dumps(raw))
     calls = []
-    original = deploy.safe_target
+    original = deploy.safe_intervals
 
-    def recorded(target, q, qd, previous, limits, kp, kd, safety, dt):
+    def recorded(q, qd, previous, limits, kp, kd, safety, dt):
         calls.append((q.copy(), previous.copy(), safety, dt, limits[2]))
-        return original(target, q, qd, previous, limits, kp, kd, safety, dt)
+        return original(q, qd, previous, limits, kp, kd, safety, dt)
 
-    monkeypatch.setattr(deploy, "safe_target", recorded)
+    monkeypatch.setattr(deploy, "safe_intervals", recorded)
     controller = deploy.load_export(folder)
     data = mujoco.MjData(controller.scene.model)
     controller.start(data)

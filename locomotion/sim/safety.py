@@ -49,7 +49,7 @@ import numpy as np
 import torch
 
 from locomotion.config import SafetyConfig
-from locomotion.deploy import SAFETY_CONSTRAINTS, Safety, clip_into, safe_intervals
+from locomotion.deploy import SAFETY_CONSTRAINTS, Safety, safe_intervals, safe_target
 from locomotion.errors import UserInputError
 from locomotion.sim.scene import Scene
 
@@ -102,7 +102,7 @@ class SafetyFilter:
         kp, kd = sim.actuator_gainprm[..., 0], -sim.actuator_biasprm[..., 2]  # τ = kp q* − kp q − kd q̇
         q, qd = self._joint_pos(), sim.qvel[:, self._dof_adr]
         intervals = safe_intervals(q, qd, self.applied, self._limits, kp, kd, self._spec, self._dt)
-        safe = clip_into(targets, intervals)
+        safe = safe_target(targets, intervals)
         self.applied.copy_(safe)
         change = (safe - targets).abs()
         outside = [((targets < low) | (targets > high)).float().mean() for low, high in intervals.values()]

@@ -19,26 +19,32 @@ def _random_targets(scene, generator, n):
     return default + 0.3 * (2 * torch.rand(n, len(default), generator=generator) - 1)
 
 
-def test_matches_c_mujoco_under_random_pd_targets(robot_scene, device):
-    """50 steps of random PD targets: Warp (float32) stays on C MuJoCo's (float64) trajectory."""
-    model = robot_scene.model
-    sim = BatchedSim(robot_scene, NUM_WORLDS, device=device, decimation=1)
-    datas = [mujoco.MjData(model) for _ in range(NUM_WORLDS)]
+def _stepped_beside_c_mujoco(scene, device, decimation, steps, seed):
+    """A BatchedSim and one C MuJoCo MjData per world from the home pose, stepped under the same
+    random PD targets; yields (sim, world, its MjData) after each step."""
+    sim = BatchedSim(scene, NUM_WORLDS, device=device, decimation=decimation)
+    datas = [mujoco.MjData(scene.model) for _ in range(NUM_WORLDS)]
     for data in datas:
-        data.qpos[:] = robot_scene.home_qpos
-    generator = torch.Generator().manual_seed(0)
-    worst = 0.0
-    for _ in range(50):
-        targets = _random_targets(robot_scene, generator, NUM_WORLDS)
+        data.qpos[:] = scene.home_qpos
+    generator = torch.Generator().manual_seed(seed)
+    for _ in range(steps):
+        targets = _random_targets(scene, generator, NUM_WORLDS)
         sim.ctrl.copy_(targets)
         sim.step()
         for w, data in enumerate(datas):
             data.ctrl[:] = targets[w].numpy()
-            mujoco.mj_step(model, data)
-            qpos, qvel = sim.qpos[w].cpu().numpy(), sim.qvel[w].cpu().numpy()
-            np.testing.assert_allclose(qpos, data.qpos, atol=2e-4)
-            np.testing.assert_allclose(qvel, data.qvel, atol=2e-2)
-            worst = max(worst, float(np.abs(qpos - data.qpos).max()))
+            mujoco.mj_step(scene.model, data, decimation)
+            yield sim, w, data
+
+
+def test_matches_c_mujoco_under_random_pd_targets(robot_scene, device):
+    """50 steps of random PD targets: Warp (float32) stays on C MuJoCo's (float64) trajectory."""
+    worst = 0.0
+    for sim, w, data in _stepped_beside_c_mujoco(robot_scene, device, decimation=1, steps=50, seed=0):
+        qpos, qvel = sim.qpos[w].cpu().numpy(), sim.qvel[w].cpu().numpy()
+        np.testing.assert_allclose(qpos, data.qpos, atol=2e-4)
+        np.testing.assert_allclose(qvel, data.qvel, atol=2e-2)
+        worst = max(worst, float(np.abs(qpos - data.qpos).max()))
     assert worst > 0  # the comparison really ran on two engines
 
 
@@ -46,26 +52,14 @@ def test_sensors_after_a_decimated_step_are_c_mujocos_after_its_last_substep(rob
     """Sensors are skipped in all but a step's last substep: what they read after it (foot contacts
     and forces, foot positions and velocities, fall contacts) is what C MuJoCo's sensors read after
     the same substeps, each computing them."""
-    model, decimation = robot_scene.model, 4
-    sim = BatchedSim(robot_scene, NUM_WORLDS, device=device, decimation=decimation)
-    datas = [mujoco.MjData(model) for _ in range(NUM_WORLDS)]
-    for data in datas:
-        data.qpos[:] = robot_scene.home_qpos
-    generator = torch.Generator().manual_seed(3)
     contact = robot_scene.sensors["foot_contact"]
+    found = slice(contact.adr, contact.stop, contact.width)
     # float32 against float64: within 5e-3 on the CPU; the GPU sums contact forces in other orders
     tolerance = {"atol": 5e-3, "rtol": 1e-3} if device == "cpu" else {"atol": 0.05, "rtol": 0.01}
-    for _ in range(10):
-        targets = _random_targets(robot_scene, generator, NUM_WORLDS)
-        sim.ctrl.copy_(targets)
-        sim.step()
-        for w, data in enumerate(datas):
-            data.ctrl[:] = targets[w].numpy()
-            mujoco.mj_step(model, data, decimation)
-            sensors = sim.sensordata[w].cpu().numpy()
-            np.testing.assert_allclose(sensors, data.sensordata, **tolerance)
-            found = slice(contact.adr, contact.stop, contact.width)
-            np.testing.assert_array_equal(sensors[found], data.sensordata[found])
+    for sim, w, data in _stepped_beside_c_mujoco(robot_scene, device, decimation=4, steps=10, seed=3):
+        sensors = sim.sensordata[w].cpu().numpy()
+        np.testing.assert_allclose(sensors, data.sensordata, **tolerance)
+        np.testing.assert_array_equal(sensors[found], data.sensordata[found])
     assert (sim.sensordata[:, found] > 0).any()  # the feet touched the ground: forces were compared
 
 

@@ -23,8 +23,8 @@ KP, KD = np.array([20.0]), np.array([1.0])
 
 def _safe(target: float, q: float, qd: float, previous: float | None = None, safety=SAFETY) -> float:
     previous = q if previous is None else previous
-    args = (np.array([target]), np.array([q]), np.array([qd]), np.array([previous]))
-    return float(safe_target(*args, LIMITS, KP, KD, safety, T)[0])
+    state = (np.array([q]), np.array([qd]), np.array([previous]))
+    return float(safe_target(np.array([target]), safe_intervals(*state, LIMITS, KP, KD, safety, T))[0])
 
 
 def test_each_constraint_by_hand():
@@ -46,7 +46,7 @@ def test_each_constraint_by_hand():
     args = (np.array([0.0]), np.array([4.0]), np.array([0.0]))
     loose = Safety(True, 1.0, 0.5)
     for target, expected in ((0.8, 0.7), (0.5, 0.5), (-0.9, -0.3)):
-        safe = safe_target(np.array([target]), *args, no_velocity_limit, KP, KD, loose, T)
+        safe = safe_target(np.array([target]), safe_intervals(*args, no_velocity_limit, KP, KD, loose, T))
         assert float(safe[0]) == pytest.approx(expected), target
 
 
@@ -64,17 +64,17 @@ def test_a_safe_target_is_never_changed_and_numpy_and_torch_agree():
     state = (q, rng.uniform(-15, 15, n), q + rng.uniform(-0.2, 0.2, n))
     limits = tuple(np.full(n, x[0]) for x in LIMITS)
     target = rng.uniform(-3, 3, n)
-    safe = safe_target(target, *state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T)
+    intervals = safe_intervals(*state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T)
+    safe = safe_target(target, intervals)
     assert not np.array_equal(safe, target)  # it did change unsafe targets
-    again = safe_target(safe, *state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T)
-    np.testing.assert_array_equal(again, safe)  # a safe target comes back unchanged, bit for bit
-    intervals = safe_intervals(*state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T).values()
-    inside = np.logical_and.reduce([(low <= target) & (target <= high) for low, high in intervals])
+    np.testing.assert_array_equal(safe_target(safe, intervals), safe)  # a safe target comes back, bit for bit
+    inside = np.logical_and.reduce([(low <= target) & (target <= high) for low, high in intervals.values()])
     assert inside.sum() > 100
     np.testing.assert_array_equal(safe[inside], target[inside])  # inside every interval: unchanged
     assert (safe[~inside] != target[~inside]).all()  # outside one: moved
     tensors = [torch.as_tensor(x) for x in (target, *state)]
-    torch_safe = safe_target(*tensors, tuple(map(torch.as_tensor, limits)), 20.0, 1.0, SAFETY, T)
+    torch_intervals = safe_intervals(*tensors[1:], tuple(map(torch.as_tensor, limits)), 20.0, 1.0, SAFETY, T)
+    torch_safe = safe_target(tensors[0], torch_intervals)
     np.testing.assert_allclose(torch_safe.numpy(), safe, rtol=0, atol=1e-12)
 
 
