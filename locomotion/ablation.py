@@ -74,8 +74,8 @@ def check_variants(
     task_name: str, overrides: tuple[str, ...], key: str, values: tuple[str, ...], algo: str
 ) -> None:
     """Every variant's key, value and terms; unlike the finished runs, needs no device or env count."""
-    for setting in (key, *(override.partition("=")[0] for override in overrides)):
-        table = setting.split(".")[1] if setting.startswith("algo.") and setting.count(".") > 1 else algo
+    for setting in (key, *(override.partition("=")[0].strip() for override in overrides)):
+        table = setting.split(".")[1] if setting.startswith("algo.") else algo
         if table != algo and table in ALGORITHM_TABLES:
             raise UserInputError(
                 f"{setting}: the runs train {algo} (--algo), which does not read algo.{table}"

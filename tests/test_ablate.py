@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from locomotion.ablate import run_ablation, write_report
-from locomotion.ablation import DONE, Ablation
+from locomotion.ablation import DONE, Ablation, check_variants
 from locomotion.errors import UserInputError
 
 # per variant and seed: Train/mean_reward at iterations 0..2, Safety/intervention_rate (or none)
@@ -69,3 +69,22 @@ def test_a_finished_run_of_other_settings_is_refused_before_any_training(tmp_pat
     with pytest.raises(UserInputError, match=re.escape(f"was trained with {named}")):
         run_ablation(ablation)
     assert not ablation.run_dir("true", 0).exists()  # nothing trained
+
+
+@pytest.mark.parametrize(
+    ("algo", "key", "overrides", "refused"),
+    [
+        ("ddpg", "algo.ddpg.policy_delay", (" algo.ddpg.tau = 0.01",), None),
+        ("ppo", "algo.ppo.learning_rate", ("algo.ppo.schedule=fixed",), None),
+        ("ppo", "sim.decimation", (" algo.td3.tau = 0.01",), "algo.td3.tau"),
+        ("ppo", "algo.td3", (), "algo.td3"),  # a whole table, under PPO
+    ],
+)
+def test_only_the_trained_algorithms_table_may_be_set(algo, key, overrides, refused):
+    values = {"algo.td3": ("{tau = 0.01}", "{tau = 0.02}"), "sim.decimation": ("2", "4")}.get(key, ("1", "2"))
+    if refused is None:
+        check_variants("go1-flat", overrides, key, values, algo)
+    else:
+        message = f"^{re.escape(refused)}: the runs train {algo} \\(--algo\\), which does not read"
+        with pytest.raises(UserInputError, match=message):
+            check_variants("go1-flat", overrides, key, values, algo)

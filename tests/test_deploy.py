@@ -237,6 +237,14 @@ def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_expor
         return original(q, qd, previous, limits, kp, kd, safety, dt)
 
     monkeypatch.setattr(deploy, "safe_intervals", recorded)
+    filtered = []  # (q* in, q* out) of each step
+    clip = deploy.safe_target
+
+    def recorded_clip(target, intervals):
+        filtered.append((target.copy(), clip(target, intervals)))
+        return filtered[-1][1]
+
+    monkeypatch.setattr(deploy, "safe_target", recorded_clip)
     controller = deploy.load_export(folder)
     data = mujoco.MjData(controller.scene.model)
     controller.start(data)
@@ -249,3 +257,6 @@ def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_expor
     for (_, previous, *_), last in zip(calls[1:], applied, strict=False):
         np.testing.assert_array_equal(previous, last)  # then the target it applied last step
     np.testing.assert_array_equal(calls[0][4], [30.1, 30.1, 20.06] * 4)
+    assert len(filtered) == 5 and any(not np.array_equal(given, safe) for given, safe in filtered)
+    for (_, safe), ctrl in zip(filtered, applied, strict=True):
+        np.testing.assert_array_equal(ctrl, safe)  # the filter's target is the one applied

@@ -1,5 +1,5 @@
 """Where PPO's time goes: collection and update seconds per iteration, a torch.profiler table of
-one update, and one rollout's GPU time split into the simulator's Warp kernels, memory operations
+one update, and one rollout's GPU time split into the simulator's Warp kernels, memsets and copies,
 and torch's kernels, for a task at a given env count (CUDA).
 
     python tools/profile_update.py go1-flat [--num-envs 4096] [--iterations 5] [--rows 40] [--graph]
@@ -43,8 +43,8 @@ WARP_KERNEL_SUFFIX = "_cuda_kernel_forward"  # how Warp names every kernel it ge
 
 def gpu_time_split(prof: profile) -> dict[str, tuple[float, int]]:
     """(milliseconds, count) of the GPU work in Warp's generated kernels (the simulator's), in
-    memory operations of either library (memsets, fills, copies: names holding "mem"), and in the
-    other kernels (torch's)."""
+    CUDA memsets and copies and Warp's fills (names holding "mem"), and in the other kernels
+    (torch's, its own fills and copies among them)."""
     milliseconds = dict.fromkeys(("warp", "memory", "torch"), 0.0)
     counts = dict.fromkeys(milliseconds, 0)
     for event in prof.events():
@@ -120,7 +120,9 @@ def main() -> None:
     print(averages.table(sort_by="self_device_time_total", row_limit=args.rows))
     print(rollout_prof.key_averages().table(sort_by="self_device_time_total", row_limit=args.rows))
     split = gpu_time_split(rollout_prof)
-    (warp_ms, warp_count), (memory_ms, memory_count), (torch_ms, torch_count) = split.values()
+    warp_ms, warp_count = split["warp"]
+    memory_ms, memory_count = split["memory"]
+    torch_ms, torch_count = split["torch"]
     print(
         f"one rollout of {steps} policy steps: {warp_ms:.1f} ms of GPU time in {warp_count} Warp kernels "
         f"(the simulator), {memory_ms:.1f} ms in {memory_count} memsets, fills and copies, {torch_ms:.1f} "

@@ -106,7 +106,6 @@ class SafetyFilter:
         self.applied.copy_(safe)
         change = (safe - targets).abs()
         outside = [((targets < low) | (targets > high)).float().mean() for low, high in intervals.values()]
-        assert list(intervals) == list(SAFETY_CONSTRAINTS), "the log's names follow the intervals' order"
         self._sums += torch.stack([(change > 0).float().mean(), change.mean(), *outside])
         self._steps += 1
         return safe
