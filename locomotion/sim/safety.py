@@ -36,9 +36,10 @@ give; position limits (end stops) outrank velocity limits (a rating). P alone is
 A joint without position or velocity limits gets ±inf there, so that constraint is void. The model
 is coarse (a soft PD lags its target and overshoots it), which the velocity and load terms absorb:
 under uniform random actions of ±20 on go1 no joint leaves its range (tests/sim/test_safety.py),
-where without the filter joints pass their limits by up to 1 rad (MuJoCo's limits are soft). It does
-not absorb g1's ankles, a stiff PD (kp 400) that saturates its 50 N·m within 0.125 rad of error:
-under the same actions they pass their range by up to 0.12 rad (docs/BENCHMARKS.md).
+where without the filter joints pass their limits by up to 1 rad (MuJoCo's limits are soft). g1's
+ankles, under the same actions, pass theirs by up to 0.12 rad: loads through the foot beyond the
+motors' 50 N·m, which no target outweighs, and targets past the range that the coast term T q̇
+lets through (docs/BENCHMARKS.md).
 """
 
 from __future__ import annotations
