@@ -7,17 +7,16 @@ simulator and the learners load.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from locomotion.algos import DEFAULT_ALGORITHM
-from locomotion.config import AlgoConfig, TaskConfig, load_task
+from locomotion.algos import ALGORITHMS, DEFAULT_ALGORITHM
+from locomotion.config import TaskConfig, load_task
 from locomotion.env.terms import check_terms
 from locomotion.errors import UserInputError
 
 DONE = "done.json"
-ALGORITHM_TABLES = {field.name for field in fields(AlgoConfig)}  # the task's [algo.<name>] tables
 
 
 @dataclass(frozen=True)
@@ -76,7 +75,7 @@ def check_variants(
     """Every variant's key, value and terms; unlike the finished runs, needs no device or env count."""
     for setting in (key, *(override.partition("=")[0].strip() for override in overrides)):
         table = setting.split(".")[1] if setting.startswith("algo.") else algo
-        if table != algo and table in ALGORITHM_TABLES:
+        if table != algo and table in ALGORITHMS:  # each algorithm reads its own [algo.<name>]
             raise UserInputError(
                 f"{setting}: the runs train {algo} (--algo), which does not read algo.{table}"
             )
