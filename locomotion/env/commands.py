@@ -7,6 +7,7 @@ import math
 import torch
 
 from locomotion.config import CommandConfig
+from locomotion.env.sampling import UniformColumns
 
 
 class VelocityCommand:
@@ -30,23 +31,22 @@ class VelocityCommand:
         self.ranges = torch.tensor(ranges, device=device)  # [3, 2] low, high; the curriculum widens vx
         step = cfg.curriculum.step
         self._widening = torch.tensor([-step, step], device=device)  # of the vx range's (low, high)
-
-    def _uniform(self, low: torch.Tensor | float, high: torch.Tensor | float, shape: tuple[int, ...]):
-        u = torch.rand(shape, device=self.value.device, generator=self._generator)
-        return low + (high - low) * u
+        # standing (< standing_fraction), heading target, time to the next draw
+        self._draws = UniformColumns([(0.0, 1.0), (-math.pi, math.pi), cfg.resample_s], device, generator)
 
     def resample(self, mask: torch.Tensor) -> None:
         """Draw new commands, headings and resample times for envs in `mask` (unless held)."""
         mask = mask & ~self.held
         n = self.value.shape[0]
-        draw = self._uniform(self.ranges[:, 0], self.ranges[:, 1], (n, 3))
-        standing = torch.rand(n, device=draw.device, generator=self._generator) < self.cfg.standing_fraction
-        draw = torch.where(standing[:, None], 0.0, draw)
-        self.value.copy_(torch.where(mask[:, None], draw, self.value))
-        heading = self._uniform(-math.pi, math.pi, (n,))
+        low, high = self.ranges.unbind(1)  # the live ranges, which the curriculum widens
+        u = torch.rand(n, 3, device=self.value.device, generator=self._generator)
+        command = torch.addcmul(low, u, high - low)
+        unit, heading, time_left = self._draws(n).unbind(1)
+        standing = unit < self.cfg.standing_fraction
+        command = torch.where(standing[:, None], 0.0, command)
+        self.value.copy_(torch.where(mask[:, None], command, self.value))
         self.heading_target.copy_(torch.where(mask, heading, self.heading_target))
-        low, high = self.cfg.resample_s
-        self.time_left.copy_(torch.where(mask, self._uniform(low, high, (n,)), self.time_left))
+        self.time_left.copy_(torch.where(mask, time_left, self.time_left))
         self.standing.copy_(torch.where(mask, standing, self.standing))
 
     def update(self, dt: float, base_yaw: torch.Tensor) -> None:

@@ -63,30 +63,45 @@ class ObservationManager:
             for group, cfg in groups.items()
         }
         self.layout: dict[str, list[ObsSlice]] = {}
+        # per group, each [d]: −noise, 2 · noise, scale, −clip, clip
+        self._columns: dict[str, tuple[torch.Tensor, ...]] = {}
+        self._noisy: dict[str, bool] = {}  # whether any term of the group has noise
         self._history: dict[str, torch.Tensor] = {}
         for group, cfg in groups.items():
             frame = self._frame(group, env)
             self._history[group] = frame[:, None].repeat(1, cfg.history, 1)  # [N, H, d]
 
     def _frame(self, group: str, env: LocomotionEnv) -> torch.Tensor:
+        """One history frame [N, d]: clip((x + noise · (2u − 1)) · scale), per column, in one pass over
+        the concatenated terms, so that a captured step replays a few kernels per group, not per term."""
         cfg = self.cfg[group]
-        parts, first_call = [], group not in self.layout
-        start = 0
-        slices = []
-        for name, term in self._terms[group].items():
-            term_cfg = cfg.terms[name]
-            value = term(env)
-            if first_call:
-                _check_output(name, "Observation", value, env.num_envs, torch.float32, 2)
-                slices.append(ObsSlice(name, start, value.shape[1]))
-                start += value.shape[1]
-            if cfg.noise and term_cfg.noise > 0:
-                u = torch.rand(value.shape, device=value.device, generator=self._generator)
-                value = value + (2 * u - 1) * term_cfg.noise
-            parts.append((value * term_cfg.scale).clamp(-term_cfg.clip, term_cfg.clip))
-        if first_call:
-            self.layout[group] = slices
-        return torch.cat(parts, dim=1)
+        values = [term(env) for term in self._terms[group].values()]
+        if group not in self.layout:
+            self._lay_out(group, values, env)
+        frame = torch.cat(values, dim=1)
+        noise_low, noise_span, scale, clip_low, clip_high = self._columns[group]
+        if cfg.noise and self._noisy[group]:
+            u = torch.rand(frame.shape, device=frame.device, generator=self._generator)
+            frame = frame + torch.addcmul(noise_low, u, noise_span)  # noise · (2u − 1)
+        return torch.clamp(frame * scale, clip_low, clip_high)
+
+    def _lay_out(self, group: str, values: list[torch.Tensor], env: LocomotionEnv) -> None:
+        """First call: check each term's output, and lay out the group's columns and their settings."""
+        slices, start = [], 0
+        for name, value in zip(self._terms[group], values, strict=True):
+            _check_output(name, "Observation", value, env.num_envs, torch.float32, 2)
+            slices.append(ObsSlice(name, start, value.shape[1]))
+            start += value.shape[1]
+        self.layout[group] = slices
+        terms = self.cfg[group].terms
+
+        def column(field: str) -> torch.Tensor:  # each term's setting, repeated over its columns
+            values = [getattr(terms[s.name], field) for s in slices for _ in range(s.size)]
+            return torch.tensor(values, dtype=torch.float32, device=env.device)
+
+        noise, clip = column("noise"), column("clip")
+        self._columns[group] = (-noise, 2 * noise, column("scale"), -clip, clip)
+        self._noisy[group] = bool(noise.any())
 
     def compute(self, env: LocomotionEnv, reset_mask: torch.Tensor | None = None) -> TensorDict:
         """This step's observations. Envs in `reset_mask` start a fresh history."""

@@ -7,6 +7,7 @@ import math
 import torch
 
 from locomotion.config import RandomizationConfig
+from locomotion.env.sampling import UniformColumns
 from locomotion.rotations import yaw_quat
 from locomotion.sim.batched import BatchedSim
 
@@ -31,27 +32,32 @@ class Randomizer:
         self._kd = torch.as_tensor(scene.joints.kd, dtype=torch.float32, device=sim.device)
         self._home = torch.as_tensor(scene.home_qpos, dtype=torch.float32, device=sim.device)
         self._joint_qpos_adr = torch.as_tensor(scene.joint_qpos_adr, device=sim.device)
+        joint, velocity, offset = cfg.joint_pos_noise, cfg.base_velocity_noise, cfg.base_com_offset
+        start = [(-math.pi, math.pi)]  # yaw, then (randomized) joint offsets and base velocity
+        if cfg.enabled:
+            start += [(-joint, joint)] * len(scene.joint_qpos_adr) + [(-velocity, velocity)] * 6
+        self._start_draws = UniformColumns(start, sim.device, generator)
+        # friction, added base mass, base COM offset (x, y, z), kp scale, kd scale
+        physics = [cfg.friction, cfg.added_base_mass, *[(-offset, offset)] * 3, cfg.kp_scale, cfg.kd_scale]
+        self._physics_draws = UniformColumns(physics, sim.device, generator)
+        v = cfg.push_velocity
+        self._push_draws = UniformColumns([(-v, v), (-v, v), cfg.push_interval_s], sim.device, generator)
         self._push_timer = torch.zeros(sim.num_worlds, device=sim.device)
         self._draw_push_times(torch.ones(sim.num_worlds, dtype=torch.bool, device=sim.device))
-
-    def _uniform(self, bounds: tuple[float, float], shape: tuple[int, ...]) -> torch.Tensor:
-        low, high = bounds
-        u = torch.rand(shape, device=self.sim.device, generator=self._generator)
-        return low + (high - low) * u
 
     def start_state(self, origins: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Start qpos [N, nq] and qvel [N, nv]: the home pose at `origins` [N, 3], facing a random yaw,
         with joint and base-velocity noise when randomization is on."""
         n = origins.shape[0]
+        draw = self._start_draws(n)
         qpos = self._home.expand(n, -1).clone()
         qpos[:, 0:3] += origins
-        qpos[:, 3:7] = yaw_quat(self._uniform((-math.pi, math.pi), (n,)))
+        qpos[:, 3:7] = yaw_quat(draw[:, 0])
         qvel = torch.zeros(n, self.sim.qvel.shape[1], device=self.sim.device)
         if self.cfg.enabled:
-            noise = self.cfg.joint_pos_noise
-            qpos[:, self._joint_qpos_adr] += self._uniform((-noise, noise), (n, len(self._joint_qpos_adr)))
-            v = self.cfg.base_velocity_noise
-            qvel[:, 0:6] = self._uniform((-v, v), (n, 6))
+            joint_noise, base_velocity = draw[:, 1:].split([len(self._joint_qpos_adr), 6], dim=1)
+            qpos[:, self._joint_qpos_adr] += joint_noise
+            qvel[:, 0:6] = base_velocity
         return qpos, qvel
 
     def on_reset(self, mask: torch.Tensor) -> None:
@@ -59,16 +65,17 @@ class Randomizer:
         self._draw_push_times(mask)
         if not self.cfg.enabled:
             return
-        sim, cfg, n = self.sim, self.cfg, self.sim.num_worlds
-        friction = self._uniform(cfg.friction, (n, 1))
+        sim = self.sim
+        friction, added_mass, com_offset, kp_scale, kd_scale = self._physics_draws(sim.num_worlds).split(
+            [1, 1, 3, 1, 1], dim=1
+        )
         sim.geom_friction[:, :, 0] = torch.where(mask[:, None], friction, sim.geom_friction[:, :, 0])
-        mass = self._nominal_mass + self._uniform(cfg.added_base_mass, (n,))
+        mass = self._nominal_mass + added_mass[:, 0]
         sim.body_mass[:, self._base] = torch.where(mask, mass, sim.body_mass[:, self._base])
-        offset = cfg.base_com_offset
-        com = self._nominal_com + self._uniform((-offset, offset), (n, 3))
+        com = self._nominal_com + com_offset
         sim.body_ipos[:, self._base] = torch.where(mask[:, None], com, sim.body_ipos[:, self._base])
-        kp = self._kp * self._uniform(cfg.kp_scale, (n, 1))
-        kd = self._kd * self._uniform(cfg.kd_scale, (n, 1))
+        kp = self._kp * kp_scale
+        kd = self._kd * kd_scale
         # Position actuator: gain = kp; bias = (0, −kp, −kd), so τ = kp q* − kp q − kd q̇.
         sim.actuator_gainprm[:, :, 0] = torch.where(mask[:, None], kp, sim.actuator_gainprm[:, :, 0])
         sim.actuator_biasprm[:, :, 1] = torch.where(mask[:, None], -kp, sim.actuator_biasprm[:, :, 1])
@@ -80,11 +87,10 @@ class Randomizer:
             return
         self._push_timer -= dt
         due = self._push_timer <= 0
-        v = self.cfg.push_velocity
-        kick = self._uniform((-v, v), (self.sim.num_worlds, 2))
-        self.sim.qvel[:, 0:2] += torch.where(due[:, None], kick, 0.0)
-        self._draw_push_times(due)
+        draw = self._push_draws(self.sim.num_worlds)  # Δvx, Δvy, the time to the next push
+        self.sim.qvel[:, 0:2] += torch.where(due[:, None], draw[:, :2], 0.0)
+        self._push_timer.copy_(torch.where(due, draw[:, 2], self._push_timer))
 
     def _draw_push_times(self, mask: torch.Tensor) -> None:
-        times = self._uniform(self.cfg.push_interval_s, (self.sim.num_worlds,))
+        times = self._push_draws(self.sim.num_worlds)[:, 2]
         self._push_timer.copy_(torch.where(mask, times, self._push_timer))

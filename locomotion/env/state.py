@@ -42,9 +42,10 @@ class RobotState:
         sim = self._sim
         self.base_pos = sim.qpos[:, 0:3]  # [N, 3]
         self.base_quat = sim.qpos[:, 3:7]  # [N, 4] w, x, y, z
-        self.base_lin_vel = rotate_inverse(self.base_quat, sim.qvel[:, 0:3])  # free joint: world frame
+        # the free joint's linear velocity (world frame) and gravity's direction, into the base frame
+        world = torch.stack([sim.qvel[:, 0:3], self._gravity.expand(sim.num_worlds, 3)], dim=1)
+        self.base_lin_vel, self.projected_gravity = rotate_inverse(self.base_quat[:, None], world).unbind(1)
         self.base_ang_vel = sim.qvel[:, 3:6]  # free joint: already in the base frame
-        self.projected_gravity = rotate_inverse(self.base_quat, self._gravity.expand_as(self.base_lin_vel))
         self.joint_pos = sim.qpos[:, self._qpos_adr]  # [N, nj]
         self.joint_vel = sim.qvel[:, self._dof_adr]
         self.joint_torque = sim.actuator_force  # [N, nj] in actuator (= joint) order
