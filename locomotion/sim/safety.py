@@ -34,12 +34,15 @@ give; position limits (end stops) outrank velocity limits (a rating). P alone is
 |e| > α_q (q_hi − q_lo); its clip then gives its upper end.
 
 A joint without position or velocity limits gets ±inf there, so that constraint is void. The model
-is coarse (a soft PD lags its target and overshoots it), which the velocity and load terms absorb:
-under uniform random actions of ±20 on go1 no joint leaves its range (tests/sim/test_safety.py),
-where without the filter joints pass their limits by up to 1 rad (MuJoCo's limits are soft). g1's
-ankles, under the same actions, pass theirs by up to 0.12 rad: loads through the foot beyond the
-motors' 50 N·m, which no target outweighs, and targets past the range that the coast term T q̇
-lets through (docs/BENCHMARKS.md).
+is coarse (a soft PD lags its target and overshoots it), which the velocity and load terms absorb
+only in part: under uniform random actions of ±20 on go1 (tests/sim/test_safety.py), joints pass
+their ranges by at most 0.016 rad over five seeds, where without the filter they pass them by up to
+1 rad (MuJoCo's limits are soft): a calf under the body's weight lags its target by more than the
+load term e allows for. g1's ankles, under the same actions, pass theirs by up to 0.12 rad: the
+load through the foot, about the motors' 50 N·m, carries a fast ankle out from a step or two
+before its limit, where full inward torque no longer stops it (earlier it would have), and the
+coast term T q̇ lets targets past the range through. The barrier looks one step ahead, not at the
+distance the motor needs to stop the joint (docs/BENCHMARKS.md).
 """
 
 from __future__ import annotations
