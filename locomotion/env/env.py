@@ -30,7 +30,7 @@ class StepResult:
 
     `terminated` (a fall: no bootstrap) and `truncated` (the time limit, or a faulted world that was
     reset: bootstrap from the value) are kept apart. Observations of done envs are their new
-    episode's first.
+    episode's first (their episodes' last: `LocomotionEnv.final_obs`, with `final_observations`).
     """
 
     obs: TensorDict  # groups of [N, d]
@@ -51,8 +51,19 @@ class LocomotionEnv:
     (`locomotion.sim.capture`).
     """
 
-    def __init__(self, cfg: TaskConfig, num_envs: int, device: str | None = None, seed: int = 0):
+    def __init__(
+        self,
+        cfg: TaskConfig,
+        num_envs: int,
+        device: str | None = None,
+        seed: int = 0,
+        final_observations: bool = False,
+    ):
         self.cfg = cfg
+        # With `final_observations`, each step also keeps `final_obs`: every env's observations
+        # before the resets (an ended episode's last), at the cost of computing them twice.
+        self.final_observations = final_observations
+        self.final_obs: TensorDict | None = None
         self.num_envs = num_envs
         terrain = generate(cfg.terrain) if cfg.terrain.kind == "grid" else None
         scene = build_scene(load_robot(cfg.robot), dt=cfg.sim.dt, terrain=terrain)
@@ -157,6 +168,8 @@ class LocomotionEnv:
         self.state.end_step()
 
         done = self.terminated | truncated
+        if self.final_observations:
+            self.final_obs = self.observations.peek(self)
         self._reset(done)
         self.nan_resets += faults.sum()
 

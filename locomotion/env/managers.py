@@ -105,6 +105,14 @@ class ObservationManager:
 
     def compute(self, env: LocomotionEnv, reset_mask: torch.Tensor | None = None) -> TensorDict:
         """This step's observations. Envs in `reset_mask` start a fresh history."""
+        return self._observe(env, reset_mask, advance=True)
+
+    def peek(self, env: LocomotionEnv) -> TensorDict:
+        """The observations of the present state, as `compute` would give them, with the history
+        left as it is: an episode's last, taken before its env resets."""
+        return self._observe(env, None, advance=False)
+
+    def _observe(self, env: LocomotionEnv, reset_mask: torch.Tensor | None, advance: bool) -> TensorDict:
         out = {}
         for group in self.cfg:
             frame = self._frame(group, env)
@@ -112,7 +120,8 @@ class ObservationManager:
             shifted = torch.cat([history[:, 1:], frame[:, None]], dim=1)  # newest last
             if reset_mask is not None:
                 shifted = torch.where(reset_mask[:, None, None], frame[:, None], shifted)
-            history.copy_(shifted)
+            if advance:
+                history.copy_(shifted)
             out[group] = shifted.flatten(1)
         return TensorDict(out, batch_size=[env.num_envs])
 

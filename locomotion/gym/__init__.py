@@ -13,9 +13,12 @@ time limit, or a faulted world that was reset: bootstrap) [N] bool stay apart.
 
 Autoreset: same-step (`AutoresetMode.SAME_STEP`). An env that ends in a step starts its next episode
 within that step, on the device, and the observation returned is the next episode's first. Its
-final observation is not returned (no `final_obs`): bootstrap a truncation from the observation the
-step started from, as rsl_rl does for PPO. `reset(seed=s)` reseeds the env's generator and starts
-new episodes everywhere. The step runs eagerly (`train` replays it from CUDA graphs instead).
+last is in `info`, batched: `info["final_obs"]` [N, d] holds every env's observation before the
+step's resets and `info["_final_obs"]` [N] marks the envs that ended, whose rows are their
+episodes' last (bootstrap a truncation from it); `info["final_info"]` holds the other groups'
+final observations the same way, marked by `info["_final_info"]`. `reset(seed=s)` reseeds the
+env's generator and starts new episodes everywhere. The step runs eagerly (`train` replays it from
+CUDA graphs instead).
 """
 
 from __future__ import annotations
@@ -68,7 +71,12 @@ class LocomotionVectorEnv(VectorEnv):
         obs, reward, terminated, truncated = (
             self._out(x) for x in (result.obs["policy"], result.reward, result.terminated, result.truncated)
         )
-        return obs, reward, terminated, truncated, self._info(result.obs)
+        ended = self._out(result.terminated | result.truncated)
+        final = self.env.final_obs
+        assert final is not None, "make_vec builds its env with final_observations"
+        final_info = {"final_obs": self._out(final["policy"]), "_final_obs": ended}
+        final_info |= {"final_info": self._info(final), "_final_info": ended}
+        return obs, reward, terminated, truncated, self._info(result.obs) | final_info
 
     def _out(self, x: torch.Tensor) -> Any:
         return x.cpu().numpy() if self.arrays == "numpy" else x
@@ -90,4 +98,5 @@ def make_vec(
     An unknown task, key or value raises `UserInputError` naming it."""
     task = load_task(env_id, tuple(overrides))
     check_terms(task)
-    return LocomotionVectorEnv(LocomotionEnv(task, num_envs, device=device, seed=seed), arrays)
+    env = LocomotionEnv(task, num_envs, device=device, seed=seed, final_observations=True)
+    return LocomotionVectorEnv(env, arrays)

@@ -10,8 +10,8 @@ SB3 steps with numpy arrays and one dict of infos per env; dones = terminated | 
 needs finite action bounds, and clips its actions to them: ±`action_bound` (default 5, targets
 within ±1.25 rad of the default pose at go1's action scale of 0.25). For a
 truncated env, infos[i]["TimeLimit.truncated"] is True and infos[i]["terminal_observation"] holds
-the observation the step started from (the env resets within the step and keeps no final one), so
-SB3 bootstraps a timeout from it, as rsl_rl does; a fall does not bootstrap.
+its episode's last observation (the vector env's `final_obs`), so SB3 bootstraps a timeout from it;
+a fall does not bootstrap.
 """
 
 from __future__ import annotations
@@ -39,23 +39,22 @@ class Sb3VecEnv(VecEnv):
         actions = gym.spaces.Box(-action_bound, action_bound, venv.single_action_space.shape, np.float32)
         super().__init__(venv.num_envs, venv.single_observation_space, actions)
         self._actions: np.ndarray | None = None
-        self._obs = np.zeros(0)  # what the next step starts from
 
     def reset(self) -> np.ndarray:
         obs, _ = self.venv.reset(seed=self._seeds[0])  # one generator for every env: the first seed
         self._reset_seeds()
-        self._obs = _numpy(obs)
-        return self._obs
+        return _numpy(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        obs, reward, terminated, truncated = (_numpy(x) for x in self.venv.step(self._actions)[:4])
+        *arrays, info = self.venv.step(self._actions)
+        obs, reward, terminated, truncated = (_numpy(x) for x in arrays)
+        final = _numpy(info["final_obs"])
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for i in np.flatnonzero(truncated):
-            infos[i] = {"TimeLimit.truncated": True, "terminal_observation": self._obs[i]}
-        self._obs = obs
+            infos[i] = {"TimeLimit.truncated": True, "terminal_observation": final[i]}
         return obs, reward, terminated | truncated, infos
 
     def close(self) -> None:

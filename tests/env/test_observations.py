@@ -46,6 +46,25 @@ def test_scaled_terms_in_layout_order_with_history():
     torch.testing.assert_close(obs[:, -1, gyro.start : gyro.start + 3], 0.25 * env.state.base_ang_vel)
 
 
+def test_final_observations_are_the_next_ones_but_for_the_reset_and_leave_the_history_alone():
+    task = for_play(load_task("go1-flat", ("observations.policy.history=2", "episode_length_s=0.06")))
+    env = LocomotionEnv(task, N, device="cpu", final_observations=True)
+    plain = LocomotionEnv(task, N, device="cpu")  # the same steps, without peeking
+    actions = torch.full((N, 12), 0.3)
+    for _ in range(2):
+        result = env.step(actions)
+        assert env.final_obs is not None
+        torch.testing.assert_close(env.final_obs["policy"], result.obs["policy"], rtol=0, atol=0)
+        torch.testing.assert_close(plain.step(actions).obs["policy"], result.obs["policy"], rtol=0, atol=0)
+    result = env.step(actions)  # the third step ends every episode (3 policy steps of 0.02 s)
+    assert result.truncated.all()
+    frame = env.final_obs["policy"].shape[1] // 2
+    final, first = env.final_obs["policy"].reshape(N, 2, frame), result.obs["policy"].reshape(N, 2, frame)
+    torch.testing.assert_close(final[:, 0], plain.obs["policy"].reshape(N, 2, frame)[:, 1])  # its history
+    torch.testing.assert_close(first[:, 0], first[:, 1])  # a new episode's history is its first frame
+    assert not torch.equal(final, first)
+
+
 def test_pushes_kick_the_base_when_due():
     task = load_task(
         "go1-flat", ("randomization.push_interval_s=[0.02, 0.02]", "randomization.push_velocity=1.0")

@@ -28,17 +28,20 @@ def test_sb3_ppo_trains_through_the_adapter():
     assert actions.shape == (8, 12) and np.isfinite(actions).all()
 
 
-def test_a_timeout_is_a_truncation_with_the_observation_to_bootstrap_from():
-    env = Sb3VecEnv(make_vec("go1-flat", 2, device="cpu", overrides=("episode_length_s=0.1",)))
-    env.seed(5)
-    obs = env.reset()
+def test_a_timeout_is_a_truncation_with_its_episodes_last_observation():
+    quiet = ("observations.policy.noise=false",)  # so that two envs' observations can be compared
+    env = Sb3VecEnv(make_vec("go1-flat", 2, device="cpu", overrides=(*quiet, "episode_length_s=0.1")))
+    longer = Sb3VecEnv(make_vec("go1-flat", 2, device="cpu", overrides=quiet))  # same seed, no timeout
+    env.seed(5), longer.seed(5)
+    obs, _ = env.reset(), longer.reset()
     zeros = np.zeros((2, 12), dtype=np.float32)
     for _ in range(4):
         obs, _, dones, infos = env.step(zeros)
+        longer.step(zeros)
         assert not dones.any() and infos == [{}, {}]
-    last = obs
     obs, _, dones, infos = env.step(zeros)
+    last = longer.step(zeros)[0]  # what the episode's fifth step observed, had it gone on
     assert dones.all() and all(info["TimeLimit.truncated"] for info in infos)
     for i, info in enumerate(infos):
         np.testing.assert_array_equal(info["terminal_observation"], last[i])
-    assert not np.array_equal(obs, last)
+    assert not np.array_equal(obs, last)  # the step returns the next episode's first

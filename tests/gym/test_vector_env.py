@@ -52,21 +52,33 @@ def test_gymnasium_checks_of_spaces_seeding_and_returned_data(numpy_envs):
     assert data_equivalence(envs.step(actions), step, exact=True)
 
 
-def test_observations_equal_the_envs_for_the_same_seed():
-    envs = make_vec("go1-flat", NUM_ENVS, device="cpu", seed=3)
-    reference = LocomotionEnv(load_task("go1-flat"), NUM_ENVS, device="cpu", seed=3)
+@pytest.mark.parametrize("arrays", ["torch", "numpy"])
+def test_observations_equal_the_envs_for_the_same_seed(arrays):
+    envs = make_vec("go1-flat", NUM_ENVS, device="cpu", seed=3, arrays=arrays)
+    # make_vec keeps final observations, whose noise draws the reference must make too
+    reference = LocomotionEnv(load_task("go1-flat"), NUM_ENVS, device="cpu", seed=3, final_observations=True)
+    as_torch = torch.as_tensor  # numpy arrays in, torch tensors out; a torch tensor passes as it is
+
+    def same(got, expected):
+        assert isinstance(got, np.ndarray if arrays == "numpy" else torch.Tensor)
+        torch.testing.assert_close(as_torch(got), expected, rtol=0, atol=0)
+
     obs, info = envs.reset()
     expected = reference.reset()
-    torch.testing.assert_close(obs, expected["policy"], rtol=0, atol=0)
-    torch.testing.assert_close(info["critic"], expected["critic"], rtol=0, atol=0)
+    same(obs, expected["policy"])
+    same(info["critic"], expected["critic"])
     generator = torch.Generator().manual_seed(0)
     for _ in range(20):
         actions = torch.randn(NUM_ENVS, reference.num_actions, generator=generator)
-        obs, reward, terminated, truncated, info = envs.step(actions)
+        obs, reward, terminated, truncated, info = envs.step(
+            actions.numpy() if arrays == "numpy" else actions
+        )
         result = reference.step(actions)
-        torch.testing.assert_close(obs, result.obs["policy"], rtol=0, atol=0)
-        torch.testing.assert_close(reward, result.reward, rtol=0, atol=0)
-        assert torch.equal(terminated, result.terminated) and torch.equal(truncated, result.truncated)
+        same(obs, result.obs["policy"])
+        same(info["final_obs"], reference.final_obs["policy"])
+        same(reward, result.reward)
+        same(terminated, result.terminated)
+        same(truncated, result.truncated)
 
 
 def test_a_time_limit_truncates_without_terminating_and_resets_in_the_same_step():
@@ -74,11 +86,21 @@ def test_a_time_limit_truncates_without_terminating_and_resets_in_the_same_step(
     envs.reset(seed=0)
     zeros = torch.zeros(2, envs.single_action_space.shape[0])
     for _ in range(4):
-        assert not envs.step(zeros)[3].any()
-    obs, _, terminated, truncated, _ = envs.step(zeros)
+        _, _, _, truncated, info = envs.step(zeros)
+        assert not truncated.any() and not info["_final_obs"].any()
+    obs, _, terminated, truncated, info = envs.step(zeros)
     assert truncated.all() and not terminated.any()
     assert (envs.env.episode_length == 0).all()  # the observation is the next episode's first
     torch.testing.assert_close(obs, envs.env.obs["policy"])
+    # Its last is in info: the critic's (noise-free) final observation is what an env whose
+    # episodes run longer observes after the same five steps from the same seed.
+    assert info["_final_obs"].all() and info["_final_info"].all()
+    assert info["final_obs"].shape == obs.shape and not torch.equal(info["final_obs"], obs)
+    longer = make_vec("go1-flat", 2, device="cpu")
+    longer.reset(seed=0)
+    for _ in range(5):
+        expected = longer.step(zeros)[4]["critic"]
+    torch.testing.assert_close(info["final_info"]["critic"], expected, rtol=0, atol=0)
 
 
 def test_bad_input_is_named():
