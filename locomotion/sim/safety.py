@@ -39,8 +39,9 @@ only in part: under uniform random actions of ±20 on go1 (tests/sim/test_safety
 their ranges by at most 0.016 rad over five seeds, where without the filter they pass them by up to
 1 rad (MuJoCo's limits are soft): a calf under the body's weight lags its target by more than the
 load term e allows for. g1's ankles, under the same actions, pass theirs by up to 0.12 rad: the
-load through the foot, about the motors' 50 N·m, carries a fast ankle out from a step or two
-before its limit, where full inward torque no longer stops it (earlier it would have), and the
+load through the foot (about the motors' 50 N·m in the state traced) carries a fast ankle out from
+a step or two before its limit, where full inward torque no longer stops it (from three steps
+before it would have), and the
 coast term T q̇ lets targets past the range through. The barrier looks one step ahead, not at the
 distance the motor needs to stop the joint (docs/BENCHMARKS.md).
 """
