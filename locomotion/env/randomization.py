@@ -41,7 +41,8 @@ class Randomizer:
         physics = [cfg.friction, cfg.added_base_mass, *[(-offset, offset)] * 3, cfg.kp_scale, cfg.kd_scale]
         self._physics_draws = UniformColumns(physics, sim.device, generator)
         v = cfg.push_velocity
-        self._push_draws = UniformColumns([(-v, v), (-v, v), cfg.push_interval_s], sim.device, generator)
+        self._kicks = UniformColumns([(-v, v), (-v, v)], sim.device, generator)  # Δvx, Δvy
+        self._push_times = UniformColumns([cfg.push_interval_s], sim.device, generator)
         self._push_timer = torch.zeros(sim.num_worlds, device=sim.device)
         self._draw_push_times(torch.ones(sim.num_worlds, dtype=torch.bool, device=sim.device))
 
@@ -87,10 +88,9 @@ class Randomizer:
             return
         self._push_timer -= dt
         due = self._push_timer <= 0
-        draw = self._push_draws(self.sim.num_worlds)  # Δvx, Δvy, the time to the next push
-        self.sim.qvel[:, 0:2] += torch.where(due[:, None], draw[:, :2], 0.0)
-        self._push_timer.copy_(torch.where(due, draw[:, 2], self._push_timer))
+        self.sim.qvel[:, 0:2] += torch.where(due[:, None], self._kicks(self.sim.num_worlds), 0.0)
+        self._draw_push_times(due)
 
     def _draw_push_times(self, mask: torch.Tensor) -> None:
-        times = self._push_draws(self.sim.num_worlds)[:, 2]
+        times = self._push_times(self.sim.num_worlds)[:, 0]
         self._push_timer.copy_(torch.where(mask, times, self._push_timer))

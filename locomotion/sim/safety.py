@@ -35,8 +35,8 @@ give; position limits (end stops) outrank velocity limits (a rating). P alone is
 
 A joint without position or velocity limits gets ±inf there, so that constraint is void. The model
 is coarse (a soft PD lags its target and overshoots it), which the velocity and load terms absorb
-only in part: under uniform random actions of ±20 on go1 (tests/sim/test_safety.py), joints pass
-their ranges by at most 0.016 rad over five seeds, where without the filter they pass them by up to
+only in part: under uniform random actions of ±20 on go1 (tests/sim/test_safety.py), joints passed
+their ranges in 3 of 15 seeds, by up to 0.039 rad, where without the filter they pass them by up to
 1 rad (MuJoCo's limits are soft): a calf under the body's weight lags its target by more than the
 load term e allows for. g1's ankles, under the same actions, pass theirs by up to 0.12 rad: the
 load through the foot (about the motors' 50 N·m in the state traced) carries a fast ankle out from

@@ -97,8 +97,8 @@ def _random_walk(safety: bool, steps: int = 300, num_envs: int = 6, task: str = 
 
 
 def test_under_random_actions_joints_stay_near_their_ranges_and_below_their_velocity_limits():
-    # Not issue 23's "no joint leaves its limits": over seeds 1 to 5 a calf held down by the body's
-    # weight passed its range by up to 0.016 rad (docs/BENCHMARKS.md, machine F's random walk).
+    # Not issue 23's "no joint leaves its limits": over seeds 1 to 15, three walks passed a range, by
+    # up to 0.039 rad, a calf held down by the body's weight (docs/BENCHMARKS.md, machine F's section).
     worst, fastest, log = _random_walk(safety=True)
     assert worst < 0.05 and fastest <= 1.0
     assert 0.5 < log["Safety/intervention_rate"] <= 1 and log["Safety/mean_correction"] > 0.5
