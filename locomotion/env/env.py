@@ -61,7 +61,8 @@ class LocomotionEnv:
     ):
         self.cfg = cfg
         # With `final_observations`, each step also keeps `final_obs`: every env's observations
-        # before the resets (an ended episode's last), at the cost of computing them twice.
+        # before the resets (an ended episode's last), without noise and before the step's command
+        # update; a faulted world's are the step's first (its state is not finite).
         self.final_observations = final_observations
         self.final_obs: TensorDict | None = None
         self.num_envs = num_envs
@@ -169,7 +170,12 @@ class LocomotionEnv:
 
         done = self.terminated | truncated
         if self.final_observations:
-            self.final_obs = self.observations.peek(self)
+            last = self.observations.peek(self)
+            finite = {
+                group: torch.where(faults[:, None], self.obs[group], last[group])
+                for group in self.cfg.observations
+            }
+            self.final_obs = TensorDict(finite, batch_size=[self.num_envs])
         self._reset(done)
         self.nan_resets += faults.sum()
 

@@ -71,7 +71,7 @@ class ObservationManager:
             frame = self._frame(group, env)
             self._history[group] = frame[:, None].repeat(1, cfg.history, 1)  # [N, H, d]
 
-    def _frame(self, group: str, env: LocomotionEnv) -> torch.Tensor:
+    def _frame(self, group: str, env: LocomotionEnv, noise: bool = True) -> torch.Tensor:
         """One history frame [N, d]: clip((x + noise · (2u − 1)) · scale), per column, in one pass over
         the concatenated terms, so that a captured step replays a few kernels per group, not per term."""
         cfg = self.cfg[group]
@@ -80,7 +80,7 @@ class ObservationManager:
             self._lay_out(group, values, env)
         frame = torch.cat(values, dim=1)
         noise_low, noise_span, scale, clip_low, clip_high = self._columns[group]
-        if cfg.noise and self._noisy[group]:
+        if noise and cfg.noise and self._noisy[group]:
             u = torch.rand(frame.shape, device=frame.device, generator=self._generator)
             frame = frame + torch.addcmul(noise_low, u, noise_span)  # noise · (2u − 1)
         return torch.clamp(frame * scale, clip_low, clip_high)
@@ -108,14 +108,15 @@ class ObservationManager:
         return self._observe(env, reset_mask, advance=True)
 
     def peek(self, env: LocomotionEnv) -> TensorDict:
-        """The observations of the present state, as `compute` would give them, with the history
-        left as it is: an episode's last, taken before its env resets."""
+        """The observations of the present state without noise, the history left as it is: an
+        episode's last, taken before its env resets. It draws nothing from the generator, so the
+        env's random stream is the same whether or not it peeks."""
         return self._observe(env, None, advance=False)
 
     def _observe(self, env: LocomotionEnv, reset_mask: torch.Tensor | None, advance: bool) -> TensorDict:
         out = {}
         for group in self.cfg:
-            frame = self._frame(group, env)
+            frame = self._frame(group, env, noise=advance)
             history = self._history[group]
             shifted = torch.cat([history[:, 1:], frame[:, None]], dim=1)  # newest last
             if reset_mask is not None:

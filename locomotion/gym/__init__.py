@@ -13,12 +13,13 @@ time limit, or a faulted world that was reset: bootstrap) [N] bool stay apart.
 
 Autoreset: same-step (`AutoresetMode.SAME_STEP`). An env that ends in a step starts its next episode
 within that step, on the device, and the observation returned is the next episode's first. Its
-last is in `info`, batched: `info["final_obs"]` [N, d] holds every env's observation before the
-step's resets and `info["_final_obs"]` [N] marks the envs that ended, whose rows are their
-episodes' last (bootstrap a truncation from it); `info["final_info"]` holds the other groups'
-final observations the same way, marked by `info["_final_info"]`. `reset(seed=s)` reseeds the
-env's generator and starts new episodes everywhere. The step runs eagerly (`train` replays it from
-CUDA graphs instead).
+last is in `info`, batched: `info["final_obs"]` [N, d] holds, for the envs that ended (marked by
+`info["_final_obs"]` [N]), their episodes' last observation, without noise and before the step's
+command update (a faulted world's: the step's first, its state not being finite), and for the
+others the observation returned, so that every row is the one to bootstrap from.
+`info["final_info"]` holds the other groups' the same way, marked by `info["_final_info"]`.
+`reset(seed=s)` reseeds the env's generator and starts new episodes everywhere. The step runs
+eagerly (`train` replays it from CUDA graphs instead).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ class LocomotionVectorEnv(VectorEnv):
         if arrays not in ARRAYS:
             raise UserInputError(f"Unknown arrays {arrays!r}. Valid arrays are: {list(ARRAYS)}")
         self.env, self.arrays = env, arrays
+        env.final_observations = True  # for info["final_obs"]; peeking leaves the env's random stream alone
         self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
         self.num_envs, self.device = env.num_envs, env.device
         obs_dim = env.obs["policy"].shape[1]
@@ -71,11 +73,13 @@ class LocomotionVectorEnv(VectorEnv):
         obs, reward, terminated, truncated = (
             self._out(x) for x in (result.obs["policy"], result.reward, result.terminated, result.truncated)
         )
-        ended = self._out(result.terminated | result.truncated)
-        final = self.env.final_obs
-        assert final is not None, "make_vec builds its env with final_observations"
-        final_info = {"final_obs": self._out(final["policy"]), "_final_obs": ended}
-        final_info |= {"final_info": self._info(final), "_final_info": ended}
+        ended = result.terminated | result.truncated
+        last = self.env.final_obs
+        assert last is not None, "set in __init__: final_observations"
+        groups = self.env.cfg.observations
+        final = {group: torch.where(ended[:, None], last[group], result.obs[group]) for group in groups}
+        final_info = {"final_obs": self._out(final["policy"]), "_final_obs": self._out(ended)}
+        final_info |= {"final_info": self._info(final), "_final_info": self._out(ended.clone())}
         return obs, reward, terminated, truncated, self._info(result.obs) | final_info
 
     def _out(self, x: torch.Tensor) -> Any:
@@ -98,5 +102,4 @@ def make_vec(
     An unknown task, key or value raises `UserInputError` naming it."""
     task = load_task(env_id, tuple(overrides))
     check_terms(task)
-    env = LocomotionEnv(task, num_envs, device=device, seed=seed, final_observations=True)
-    return LocomotionVectorEnv(env, arrays)
+    return LocomotionVectorEnv(LocomotionEnv(task, num_envs, device=device, seed=seed), arrays)

@@ -9,9 +9,9 @@
 SB3 steps with numpy arrays and one dict of infos per env; dones = terminated | truncated. SB3
 needs finite action bounds, and clips its actions to them: ±`action_bound` (default 5, targets
 within ±1.25 rad of the default pose at go1's action scale of 0.25). For a
-truncated env, infos[i]["TimeLimit.truncated"] is True and infos[i]["terminal_observation"] holds
-its episode's last observation (the vector env's `final_obs`), so SB3 bootstraps a timeout from it;
-a fall does not bootstrap.
+done env, infos[i]["terminal_observation"] holds its episode's last observation (the vector env's
+`final_obs`) and infos[i]["TimeLimit.truncated"] says whether it was a timeout, not a fall, so SB3
+bootstraps a timeout from it and a fall not at all (a fall in a time limit's last step is a fall).
 """
 
 from __future__ import annotations
@@ -53,8 +53,9 @@ class Sb3VecEnv(VecEnv):
         obs, reward, terminated, truncated = (_numpy(x) for x in arrays)
         final = _numpy(info["final_obs"])
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        for i in np.flatnonzero(truncated):
-            infos[i] = {"TimeLimit.truncated": True, "terminal_observation": final[i]}
+        for i in np.flatnonzero(terminated | truncated):
+            timeout = bool(truncated[i] and not terminated[i])
+            infos[i] = {"TimeLimit.truncated": timeout, "terminal_observation": final[i]}
         return obs, reward, terminated | truncated, infos
 
     def close(self) -> None:

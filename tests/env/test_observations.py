@@ -65,6 +65,19 @@ def test_final_observations_are_the_next_ones_but_for_the_reset_and_leave_the_hi
     assert not torch.equal(final, first)
 
 
+def test_peeking_leaves_the_envs_random_stream_alone():
+    task = load_task("go1-flat", ("episode_length_s=0.06",))  # noise, randomization and resets on
+    peeking = LocomotionEnv(task, N, device="cpu", seed=4, final_observations=True)
+    plain = LocomotionEnv(task, N, device="cpu", seed=4)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(5):
+        actions = torch.randn(N, 12, generator=generator)
+        peeked, result = peeking.step(actions), plain.step(actions)
+        torch.testing.assert_close(peeked.obs["policy"], result.obs["policy"], rtol=0, atol=0)
+        torch.testing.assert_close(peeked.reward, result.reward, rtol=0, atol=0)
+    assert plain.final_obs is None and peeking.final_obs is not None
+
+
 def test_pushes_kick_the_base_when_due():
     task = load_task(
         "go1-flat", ("randomization.push_interval_s=[0.02, 0.02]", "randomization.push_velocity=1.0")

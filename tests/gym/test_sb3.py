@@ -4,6 +4,7 @@ to SB3 as truncations with an observation to bootstrap from."""
 from __future__ import annotations
 
 import numpy as np
+import torch
 from stable_baselines3 import PPO
 
 from locomotion.gym import make_vec
@@ -45,3 +46,16 @@ def test_a_timeout_is_a_truncation_with_its_episodes_last_observation():
     for i, info in enumerate(infos):
         np.testing.assert_array_equal(info["terminal_observation"], last[i])
     assert not np.array_equal(obs, last)  # the step returns the next episode's first
+
+
+def test_a_fall_has_its_last_observation_and_does_not_bootstrap_even_on_a_time_limits_last_step():
+    env = Sb3VecEnv(make_vec("go1-flat", 2, device="cpu", overrides=("episode_length_s=0.04",)))
+    env.seed(0)
+    env.reset()
+    zeros = np.zeros((2, 12), dtype=np.float32)
+    env.step(zeros)
+    env.venv.env.sim.qpos[0, 3:7] = torch.tensor([0.0, 1.0, 0.0, 0.0])  # env 0 falls in the last step
+    _, _, dones, infos = env.step(zeros)
+    assert dones.all()
+    assert infos[0]["TimeLimit.truncated"] is False and infos[1]["TimeLimit.truncated"] is True
+    assert all(info["terminal_observation"].shape == (env.observation_space.shape[0],) for info in infos)

@@ -55,8 +55,8 @@ def test_gymnasium_checks_of_spaces_seeding_and_returned_data(numpy_envs):
 @pytest.mark.parametrize("arrays", ["torch", "numpy"])
 def test_observations_equal_the_envs_for_the_same_seed(arrays):
     envs = make_vec("go1-flat", NUM_ENVS, device="cpu", seed=3, arrays=arrays)
-    # make_vec keeps final observations, whose noise draws the reference must make too
-    reference = LocomotionEnv(load_task("go1-flat"), NUM_ENVS, device="cpu", seed=3, final_observations=True)
+    # make_vec keeps final observations, without drawing from the env's generator
+    reference = LocomotionEnv(load_task("go1-flat"), NUM_ENVS, device="cpu", seed=3)
     as_torch = torch.as_tensor  # numpy arrays in, torch tensors out; a torch tensor passes as it is
 
     def same(got, expected):
@@ -75,7 +75,7 @@ def test_observations_equal_the_envs_for_the_same_seed(arrays):
         )
         result = reference.step(actions)
         same(obs, result.obs["policy"])
-        same(info["final_obs"], reference.final_obs["policy"])
+        same(info["final_obs"], result.obs["policy"])  # no episode ends in these steps
         same(reward, result.reward)
         same(terminated, result.terminated)
         same(truncated, result.truncated)
@@ -95,12 +95,31 @@ def test_a_time_limit_truncates_without_terminating_and_resets_in_the_same_step(
     # Its last is in info: the critic's (noise-free) final observation is what an env whose
     # episodes run longer observes after the same five steps from the same seed.
     assert info["_final_obs"].all() and info["_final_info"].all()
+    assert info["_final_info"] is not info["_final_obs"]
     assert info["final_obs"].shape == obs.shape and not torch.equal(info["final_obs"], obs)
     longer = make_vec("go1-flat", 2, device="cpu")
     longer.reset(seed=0)
     for _ in range(5):
         expected = longer.step(zeros)[4]["critic"]
     torch.testing.assert_close(info["final_info"]["critic"], expected, rtol=0, atol=0)
+
+
+def test_a_fall_and_a_faulted_world_have_final_observations_to_bootstrap_from():
+    envs = make_vec("go1-flat", 3, device="cpu")
+    envs.reset(seed=0)
+    sim, zeros = envs.env.sim, torch.zeros(3, envs.single_action_space.shape[0])
+    before = envs.env.obs["policy"].clone()
+    sim.qpos[0, 3:7] = torch.tensor([0.0, 1.0, 0.0, 0.0])  # env 0 upside down: it falls this step
+    sim.qvel[1, 0] = float("nan")  # env 1's state is not finite: a fault
+    obs, _, terminated, truncated, info = envs.step(zeros)
+    assert terminated.tolist() == [True, False, False] and truncated.tolist() == [False, True, False]
+    assert info["_final_obs"].tolist() == [True, True, False]
+    final, critic = info["final_obs"], info["final_info"]["critic"]
+    gravity = next(s for s in envs.env.observations.layout["critic"] if s.name == "projected_gravity")
+    assert critic[0, gravity.start + 2] > 0.9  # the fall's last observation: gravity points up
+    torch.testing.assert_close(final[1], before[1])  # the fault's: the step's first, finite
+    torch.testing.assert_close(final[2], obs[2])  # the others: what the step returned
+    assert torch.isfinite(final).all() and torch.isfinite(critic).all()
 
 
 def test_bad_input_is_named():
