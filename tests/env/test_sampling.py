@@ -16,3 +16,8 @@ def test_each_column_is_uniform_in_its_own_range():
         assert abs(u[:, column].mean() - (low + high) / 2) < 0.01  # uniform: the mean is the centre
     assert (u[:, 2] == 5.0).all()  # an empty range gives its value
     assert abs(torch.corrcoef(u[:, :2].T)[0, 1]) < 0.03  # the columns are drawn apart
+
+
+def test_whole_number_bounds_from_a_task_file_still_draw_float32():
+    u = UniformColumns([(0, 2)], "cpu", torch.Generator().manual_seed(0))(1000)  # TOML's [0, 2]
+    assert u.dtype == torch.float32 and (u != u.round()).any()
