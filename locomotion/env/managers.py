@@ -96,8 +96,8 @@ class ObservationManager:
         terms = self.cfg[group].terms
 
         def column(field: str) -> torch.Tensor:  # each term's setting, repeated over its columns
-            values = [getattr(terms[s.name], field) for s in slices for _ in range(s.size)]
-            return torch.tensor(values, dtype=torch.float32, device=env.device)
+            settings = [getattr(terms[s.name], field) for s in slices for _ in range(s.size)]
+            return torch.tensor(settings, dtype=torch.float32, device=env.device)
 
         noise, clip = column("noise"), column("clip")
         self._columns[group] = (-noise, 2 * noise, column("scale"), -clip, clip)

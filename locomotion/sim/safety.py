@@ -41,9 +41,8 @@ their ranges in 3 of 15 seeds, by up to 0.039 rad, where without the filter they
 load term e allows for. g1's ankles, under the same actions, pass theirs by up to 0.12 rad: the
 load through the foot (about the motors' 50 N·m in the state traced) carries a fast ankle out from
 a step or two before its limit, where full inward torque no longer stops it (from three steps
-before it would have), and the
-coast term T q̇ lets targets past the range through. The barrier looks one step ahead, not at the
-distance the motor needs to stop the joint (docs/BENCHMARKS.md).
+before it would have), and the coast term T q̇ lets targets past the range through. The barrier
+looks one step ahead, not at the distance the motor needs to stop the joint (docs/BENCHMARKS.md).
 """
 
 from __future__ import annotations
