@@ -40,6 +40,9 @@ class SimConfig:
     decimation: Annotated[int, AT_LEAST_ONE] = 4  # substeps per policy step: 50 Hz
     # policy steps, drawn per env at each reset
     action_delay: Annotated[tuple[int, int], Range(ge=0, ordered="<=")] = (0, 0)
+    # fuse the env step's torch work into fewer kernels with torch.compile, at the first step (the
+    # simulator's Warp launches stay outside it)
+    compile: bool = False
 
 
 @dataclass(frozen=True)

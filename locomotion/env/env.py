@@ -112,6 +112,7 @@ class LocomotionEnv:
         self._reset(everyone)
         self.observations = ObservationManager(cfg.observations, self, self.generator)
         self.obs = self.observations.compute(self, everyone)
+        self._step = torch.compile(self._eager_step) if cfg.sim.compile else self._eager_step
 
     def ground_height(self, xy: torch.Tensor) -> torch.Tensor:
         """Ground height [...] under points xy [..., 2]: the terrain's, or 0 on the flat plane."""
@@ -151,8 +152,12 @@ class LocomotionEnv:
 
         Order: actions → PD targets (through the safety filter, when on) → decimated PD physics →
         faults → terminations → rewards → resets (with randomization) → commands and pushes →
-        observations.
+        observations. With `sim.compile`, its torch work runs compiled (compiled at the first two
+        calls, before any CUDA graph records it).
         """
+        return self._step(actions)
+
+    def _eager_step(self, actions: torch.Tensor) -> StepResult:
         self.last_actions.copy_(self.actions)
         self.actions.copy_(actions)
         targets = self.targets(self.actions)

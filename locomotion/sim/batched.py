@@ -188,6 +188,7 @@ class BatchedSim:
                 wp.synchronize_device(self.device)
         return capture.graph
 
+    @torch.compiler.disable  # Warp's launches are opaque to torch.compile: a compiled step breaks here
     def _run(self, graph: wp.Graph | None, fn: Callable[[], None]) -> None:
         """Replay `graph` (or call `fn` without one) on torch's current stream; while a
         CapturedStep records, hand it the launch to replay in its place."""

@@ -132,13 +132,16 @@ def copy_state(src: LocomotionEnv, dst: LocomotionEnv) -> None:
 
 
 @cuda
-def test_captured_env_step_matches_eager_from_the_same_state():
+@pytest.mark.parametrize("compiled", [False, True], ids=["eager-torch", "sim.compile"])
+def test_captured_env_step_matches_eager_from_the_same_state(compiled):
     """Each step starts both envs from the same state; the graph's step must then give the eager
     step's observations, rewards, resets and next state (up to the GPU contact solver's float-sum
-    order, which differs between any two runs)."""
+    order, which differs between any two runs). With `sim.compile`, the graph records the step's
+    compiled kernels."""
     task = busy("go1-flat")
     eager = LocomotionEnv(task, NUM_ENVS, device="cuda", seed=3)
-    graphed = LocomotionEnv(task, NUM_ENVS, device="cuda", seed=3)
+    graphed_task = dataclasses.replace(task, sim=dataclasses.replace(task.sim, compile=compiled))
+    graphed = LocomotionEnv(graphed_task, NUM_ENVS, device="cuda", seed=3)
     action = torch.zeros(NUM_ENVS, eager.num_actions, device="cuda")
     step = CapturedStep(lambda: graphed.step(action), "cuda", [graphed.generator])
     generator = torch.Generator(device="cuda").manual_seed(0)

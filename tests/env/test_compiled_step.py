@@ -1,0 +1,43 @@
+"""`sim.compile`: the env step with its torch work compiled gives what the eager step gives."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+from torch._dynamo.utils import counters
+
+from locomotion.env.env import LocomotionEnv
+from tests.env.test_graph_safety import busy
+from tests.sim.test_capture import copy_state
+
+NUM_ENVS = 16
+
+
+def test_compiled_step_matches_eager_from_the_same_state():
+    """Each step starts both envs from the same state: resets, randomization, pushes, commands, the
+    safety filter and the curriculum all run within the steps, compiled and eager."""
+    task = busy("go1-flat+safety")
+    eager = LocomotionEnv(task, NUM_ENVS, device="cpu", seed=3)
+    compiled = LocomotionEnv(
+        dataclasses.replace(task, sim=dataclasses.replace(task.sim, compile=True)),
+        NUM_ENVS,
+        device="cpu",
+        seed=3,
+    )
+    generator = torch.Generator().manual_seed(0)
+    dones = 0
+    for t in range(40):
+        action = 3 * torch.randn(NUM_ENVS, eager.num_actions, generator=generator)
+        copy_state(eager, compiled)
+        expected = eager.step(action)
+        got = compiled.step(action)
+        for group, obs in expected.obs.items():
+            torch.testing.assert_close(got.obs[group], obs, atol=1e-4, rtol=1e-4, msg=f"{group} at {t}")
+        torch.testing.assert_close(got.reward, expected.reward, atol=1e-5, rtol=1e-4, msg=f"reward at {t}")
+        assert torch.equal(got.terminated, expected.terminated), t
+        assert torch.equal(got.truncated, expected.truncated), t
+        torch.testing.assert_close(compiled.sim.qpos, eager.sim.qpos, atol=1e-5, rtol=0, msg=f"qpos at {t}")
+        dones += int((expected.terminated | expected.truncated).sum())
+    assert dones > NUM_ENVS  # resets ran
+    assert counters["stats"]["unique_graphs"] > 0  # Dynamo did compile the step
