@@ -3,6 +3,7 @@ one update, and one rollout's GPU time split into the simulator's Warp kernels, 
 and torch's kernels, for a task at a given env count (CUDA).
 
     python tools/profile_update.py go1-flat [--num-envs 4096] [--iterations 5] [--rows 40] [--graph]
+                                            [--set KEY=VALUE ...]
     PYTHONPATH=BASELINE python tools/profile_update.py go1-flat    # the same for another checkout
 
 `--graph` replays the update's mini-batch steps from a CUDA graph, as training does (checkouts
@@ -68,11 +69,12 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=5, help="timed iterations, after 3 of warm-up")
     parser.add_argument("--rows", type=int, default=40, help="rows of each profiler table")
     parser.add_argument("--graph", action="store_true", help="replay the mini-batch steps from a CUDA graph")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     if not torch.cuda.is_available():
         parser.error("this profiles the GPU: no CUDA device is available")
     torch.set_float32_matmul_precision("high")  # as train sets it on CUDA
-    task = load_task(args.task)
+    task = load_task(args.task, tuple(args.overrides))
     vecenv = RslRlVecEnv(LocomotionEnv(task, args.num_envs, device="cuda:0", seed=0))
     cfg = rsl_rl_cfg(task) | {"logger": "tensorboard"}
     with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints both networks
