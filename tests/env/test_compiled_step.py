@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
 import torch
+import torch._inductor.compile_fx
 from torch._dynamo.utils import counters
 
+from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
+from locomotion.errors import DeviceError
 from tests.env.test_graph_safety import busy
 from tests.sim.test_capture import copy_state
 
@@ -41,3 +45,18 @@ def test_compiled_step_matches_eager_from_the_same_state():
         dones += int((expected.terminated | expected.truncated).sum())
     assert dones > NUM_ENVS  # resets ran
     assert counters["stats"]["unique_graphs"] > 0  # Dynamo did compile the step
+
+
+def test_a_step_that_cannot_be_compiled_says_so_and_names_the_setting(monkeypatch):
+    def no_compiler(*args, **kwargs):
+        raise RuntimeError("no C++ compiler found\nmore detail")
+
+    torch._dynamo.reset()  # forget the steps compiled above, so that this one compiles
+    monkeypatch.setattr(torch._inductor.compile_fx, "compile_fx", no_compiler)
+    env = LocomotionEnv(load_task("go1-flat", ("sim.compile=true",)), 2, device="cpu")
+    with pytest.raises(DeviceError) as error:
+        env.step(torch.zeros(2, env.num_actions))
+    assert str(error.value) == (
+        "sim.compile: torch.compile cannot compile the step on cpu (RuntimeError: no C++ compiler "
+        "found); set sim.compile=false"
+    )
