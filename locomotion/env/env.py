@@ -113,7 +113,9 @@ class LocomotionEnv:
         self._reset(everyone)
         self.observations = ObservationManager(cfg.observations, self, self.generator)
         self.obs = self.observations.compute(self, everyone)
-        self._step = torch.compile(self._eager_step) if cfg.sim.compile else self._eager_step
+        self._step = self._eager_step
+        if cfg.sim.compile:  # fallback_random: torch's own generators draw, as in eager, not inductor's
+            self._step = torch.compile(self._eager_step, options={"fallback_random": True})
 
     def ground_height(self, xy: torch.Tensor) -> torch.Tensor:
         """Ground height [...] under points xy [..., 2]: the terrain's, or 0 on the flat plane."""
