@@ -335,6 +335,8 @@ Array = Any  # numpy arrays here; the env passes torch tensors [N, nj] to the sa
 
 
 SAFETY_CONSTRAINTS = ("velocity", "position", "effort")  # `safe_intervals`' keys, in the order clipped
+# t_b: the position barrier's braking distance is t_b · (speed toward the limit); 3 policy steps at 50 Hz
+BRAKING_TIME = 0.06  # s
 
 
 def safe_intervals(
@@ -359,13 +361,16 @@ def safe_intervals(
     error = q - previous  # e = q − q*_prev: a load holding the joint off its target
     drift = (1 - alpha_v) * qd
     coast = q - dt * qd
+    # h = distance to the limit − braking distance t_b · (speed toward it)
+    h_low = q - q_low + BRAKING_TIME * qd.clip(max=0)
+    h_high = q_high - q - BRAKING_TIME * qd.clip(min=0)
     return {
         # V: q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max]
         "velocity": (q + dt * (drift - alpha_v * v_max), q + dt * (drift + alpha_v * v_max)),
-        # P: q* ∈ [q + α_q (q_lo − q) − T q̇ − min(e, 0), q + α_q (q_hi − q) − T q̇ − max(e, 0)]
+        # P: q* ∈ [q − α_q h_lo − T q̇ − min(e, 0), q + α_q h_hi − T q̇ − max(e, 0)]
         "position": (
-            coast + alpha_q * (q_low - q) - error.clip(max=0),
-            coast + alpha_q * (q_high - q) - error.clip(min=0),
+            coast - alpha_q * h_low - error.clip(max=0),
+            coast + alpha_q * h_high - error.clip(min=0),
         ),
         # E: q* ∈ q + [(kd q̇ − τ_max) / kp, (kd q̇ + τ_max) / kp]
         "effort": (q + (kd * qd - tau_max) / kp, q + (kd * qd + tau_max) / kp),

@@ -6,16 +6,22 @@ that the env (training, eval, play) and the export's plain-MuJoCo runner filter 
 Per joint, with T the policy period, q, q̇ the joint's state at a policy step k, q*_prev the target
 applied at step k − 1 (q itself after a reset) and e = q − q*_prev its tracking error:
 
-  Model of one step:  q_{k+1} = q* + T q̇ + d,  q̇_{k+1} = (q* − q) / T.
-    The joint reaches its target, carried on by its present velocity; d is the part of the present
-    error that pushes toward the limit considered (d = max(e, 0) for q_hi, min(e, 0) for q_lo): a
-    load that holds the joint beyond its target, which the PD is not overcoming, is assumed to stay.
+  Model of one step:  q_{k+1} = q* + T q̇ + d,  q̇_{k+1} = q̇.
+    The joint reaches its target, carried on by its present velocity, which it keeps (a joint under
+    a load, a calf under the body's weight, sinks at a steady speed while its PD only balances the
+    load); d is the part of the present error that pushes toward the limit considered (d = max(e, 0)
+    for q_hi, min(e, 0) for q_lo): a load that holds the joint beyond its target, which the PD is not
+    overcoming, is assumed to stay.
 
   Barrier:  h(x) ≥ 0 is safe, and each step keeps h(x_{k+1}) ≥ (1 − α) h(x_k) with α in (0, 1],
     so h can shrink by at most the fraction α per step and never crosses zero.
 
-  P, positions:  h = q_hi − q and h = q − q_lo, with α = α_q:
-    q* ≤ q + α_q (q_hi − q) − T q̇ − max(e, 0),   q* ≥ q + α_q (q_lo − q) − T q̇ − min(e, 0).
+  P, positions:  h = distance to the limit − braking distance t_b · (speed toward it), α = α_q:
+    h_hi = q_hi − q − t_b max(q̇, 0),  h_lo = q − q_lo − t_b max(−q̇, 0)  (t_b = `BRAKING_TIME`);
+    with q̇_{k+1} = q̇ the braking distance is the same on both sides of the inequality, so
+    q* ≤ q + α_q h_hi − T q̇ − max(e, 0),   q* ≥ q − α_q h_lo − T q̇ − min(e, 0).
+    t_b = 0.06 s (3 policy steps at 50 Hz): the one-step barrier (t_b = 0) let go1's calves sink out
+    of their ranges at 1 to 3.4 rad/s (below).
   V, velocities:  h = v_max − q̇ and h = v_max + q̇, with α = α_v:
     q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max].
   E, effort:  |kp (q* − q) − kd q̇| ≤ τ_max, the PD torque at the step's start:
@@ -31,18 +37,19 @@ When the intersection is empty (a joint too fast, or too loaded, to be stopped i
 at the torque the motor has), the later clip wins: E over P over V. The effort limit is a fact the
 motor enforces anyway, and its end nearest the other intervals is the strongest braking it can
 give; position limits (end stops) outrank velocity limits (a rating). P alone is empty only when
-|e| > α_q (q_hi − q_lo); its clip then gives its upper end.
+|e| > α_q (q_hi − q_lo − t_b |q̇|); its clip then gives its upper end.
 
 A joint without position or velocity limits gets ±inf there, so that constraint is void. The model
-is coarse (a soft PD lags its target and overshoots it), which the velocity and load terms absorb
-only in part: under uniform random actions of ±20 on go1 (tests/sim/test_safety.py), joints passed
-their ranges in 3 of 15 seeds, by up to 0.039 rad, where without the filter they pass them by up to
-1 rad (MuJoCo's limits are soft): a calf under the body's weight lags its target by more than the
-load term e allows for. g1's ankles, under the same actions, pass theirs by up to 0.12 rad: the
-load through the foot (about the motors' 50 N·m in the state traced) carries a fast ankle out from
-a step or two before its limit, where full inward torque no longer stops it (from three steps
-before it would have), and the coast term T q̇ lets targets past the range through. The barrier
-looks one step ahead, not at the distance the motor needs to stop the joint (docs/BENCHMARKS.md).
+is coarse (a soft PD lags its target and overshoots it), which the velocity, load and braking terms
+absorb only in part. Under uniform random actions of ±20 (tests/sim/test_safety.py's walk, seeds 1
+to 15) go1's joints stay inside their ranges (with t_b = 0, three walks passed them by up to 0.039
+rad: a calf held down by the body's weight, its motor well inside its 35.5 N·m, sank for five steps
+while the one-step model expected it to stop). g1's ankles still pass theirs, by up to 0.14 rad
+(0.12 with t_b = 0): loads through the foot reach the motors' 50 N·m, and in a walk traced (seed
+4, t_b = 0) an ankle 0.23 rad inside its range, moving out at 2.4 rad/s, was carried 0.12 rad past
+it within two steps while its motor pushed inward at its full 50 N·m; full torque from three steps
+before holds such excursions (docs/BENCHMARKS.md, machine F), which this barrier, reading only the
+joint's own state, does not foresee.
 """
 
 from __future__ import annotations

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import torch
 
+from locomotion import deploy
 from locomotion.config import load_task
-from locomotion.deploy import Safety, safe_intervals, safe_target
+from locomotion.deploy import BRAKING_TIME, Safety, safe_intervals, safe_target
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 
@@ -21,39 +22,59 @@ LIMITS = (np.array([-1.0]), np.array([1.0]), np.array([10.0]), np.array([10.0]))
 KP, KD = np.array([20.0]), np.array([1.0])
 
 
-def _safe(target: float, q: float, qd: float, previous: float | None = None, safety=SAFETY) -> float:
+NO_VELOCITY_LIMIT = (LIMITS[0], LIMITS[1], np.array([np.inf]), LIMITS[3])
+
+
+def _safe(
+    target: float, q: float, qd: float, previous: float | None = None, safety=SAFETY, limits=LIMITS
+) -> float:
     previous = q if previous is None else previous
     state = (np.array([q]), np.array([qd]), np.array([previous]))
-    return float(safe_target(np.array([target]), safe_intervals(*state, LIMITS, KP, KD, safety, T))[0])
+    return float(safe_target(np.array([target]), safe_intervals(*state, limits, KP, KD, safety, T))[0])
 
 
 def test_each_constraint_by_hand():
     # at rest at q = 0.8: P's top is q + α(q_hi − q) = 0.8 + 0.5 · 0.2 = 0.9
     assert _safe(2.0, 0.8, 0.0) == pytest.approx(0.9)
-    # moving up at 2 rad/s: − T q̇ = −0.04, so 0.86
-    assert _safe(2.0, 0.8, 2.0) == pytest.approx(0.86)
+    # moving up at 2 rad/s: h = 0.2 − t_b q̇ = 0.2 − 0.06 · 2 = 0.08, so 0.8 + 0.5 · 0.08 − T q̇ = 0.8
+    assert _safe(2.0, 0.8, 2.0) == pytest.approx(0.8)
     # held 0.05 above its last target by a load: − max(e, 0) = −0.05, so 0.85 (the bottom gains nothing)
     assert _safe(2.0, 0.8, 0.0, previous=0.75) == pytest.approx(0.85)
     # pushed 0.05 below it near the bottom: P's bottom −0.8 + 0.5 (−0.2) − min(e, 0) = −0.85
     assert _safe(-2.0, -0.8, 0.0, previous=-0.75) == pytest.approx(-0.85)
     # V at rest at q = 0: q* − q <= T α v_max = 0.02 · 0.5 · 10 = 0.1 (P allows 0.5, E 0.5)
     assert _safe(0.3, 0.0, 0.0) == pytest.approx(0.1)
-    # V moving down at −8 rad/s: q + T((1 − α) q̇ − α v_max) = 0.02 (−4 − 5) = −0.18 at the least
-    assert _safe(-0.5, 0.0, -8.0) == pytest.approx(-0.18)
-    # E, without a velocity limit and with α_q = 1 (P: q* in [−1, 1] − T q̇): at q̇ = 4 the torque
-    # kp (q* − q) − kd q̇ stays in ±10 for q* in [(4 − 10)/20, (4 + 10)/20] = [−0.3, 0.7]
-    no_velocity_limit = (LIMITS[0], LIMITS[1], np.array([np.inf]), LIMITS[3])
+    # V moving down at −6 rad/s: q + T((1 − α) q̇ − α v_max) = 0.02 (−3 − 5) = −0.16 at the least
+    # (P's bottom is lower: q − T q̇ − α (q − q_lo − t_b |q̇|) = 0.12 − 0.5 (1 − 0.36) = −0.2)
+    assert _safe(-0.5, 0.0, -6.0) == pytest.approx(-0.16)
+    # E, without a velocity limit and with α_q = 1 (P: q* in [−1, 1 − t_b q̇] − T q̇ = [−1.08, 0.68]
+    # at q̇ = 4): the torque kp (q* − q) − kd q̇ stays in ±10 for q* in [(4 − 10)/20, (4 + 10)/20] =
+    # [−0.3, 0.7]
     args = (np.array([0.0]), np.array([4.0]), np.array([0.0]))
     loose = Safety(True, 1.0, 0.5)
-    for target, expected in ((0.8, 0.7), (0.5, 0.5), (-0.9, -0.3)):
-        safe = safe_target(np.array([target]), safe_intervals(*args, no_velocity_limit, KP, KD, loose, T))
+    for target, expected in ((0.8, 0.68), (0.5, 0.5), (-0.9, -0.3)):
+        safe = safe_target(np.array([target]), safe_intervals(*args, NO_VELOCITY_LIMIT, KP, KD, loose, T))
         assert float(safe[0]) == pytest.approx(expected), target
 
 
+def test_the_braking_distance_by_hand():
+    # t_b = 0.06 s; no velocity limit, so that V is void. At q = 0.5 moving up at 5 rad/s the joint
+    # needs t_b q̇ = 0.3 of its 0.5 to the top: h = 0.2, and P's top is q + α_q h − T q̇ = 0.5 + 0.1
+    # − 0.1 = 0.5 (0.65 without the braking distance; E's top is 0.5 + (5 + 10)/20 = 1.25)
+    assert BRAKING_TIME == 0.06
+    assert _safe(2.0, 0.5, 5.0, limits=NO_VELOCITY_LIMIT) == pytest.approx(0.5)
+    # mirrored at the bottom: q = −0.5 moving down at 5 rad/s, P's bottom −0.5 − 0.1 + 0.1 = −0.5
+    assert _safe(-2.0, -0.5, -5.0, limits=NO_VELOCITY_LIMIT) == pytest.approx(-0.5)
+    # moving away from a limit leaves its braking distance 0: at q = 0.5 moving down at 5 rad/s the
+    # top is 0.5 + 0.5 · 0.5 + 0.1 = 0.85, above E's top 0.5 + (−5 + 10)/20 = 0.75, which binds
+    assert _safe(2.0, 0.5, -5.0, limits=NO_VELOCITY_LIMIT) == pytest.approx(0.75)
+
+
 def test_when_the_intervals_do_not_meet_the_effort_limit_wins():
-    # q = 0.9 rushing up at 30 rad/s (V asks q* >= 0.9 + 0.02 (15 − 5) = 1.1, P asks <= 0.95 − 0.6
-    # = 0.35); E = 0.9 + [(30 − 10)/20, (30 + 10)/20] = [1.9, 2.9]: full braking is beyond reach, and
-    # the target E allows nearest to P is its bottom, 1.9: the most braking torque the motor has
+    # q = 0.9 rushing up at 30 rad/s (V asks q* >= 0.9 + 0.02 (15 − 5) = 1.1, P asks <= 0.9 + 0.5
+    # (0.1 − 0.06 · 30) − 0.6 = −0.55); E = 0.9 + [(30 − 10)/20, (30 + 10)/20] = [1.9, 2.9]: full
+    # braking is beyond reach, and the target E allows nearest to P is its bottom, 1.9: the most
+    # braking torque the motor has
     assert _safe(0.0, 0.9, 30.0) == pytest.approx(1.9)
 
 
@@ -96,16 +117,18 @@ def _random_walk(safety: bool, steps: int = 300, num_envs: int = 6, task: str = 
     return worst, fastest, env.read_log()
 
 
-def test_under_random_actions_joints_stay_near_their_ranges_and_below_their_velocity_limits():
-    # Not issue 23's "no joint leaves its limits": over seeds 1 to 15, three walks passed a range, by
-    # up to 0.039 rad, a calf held down by the body's weight (docs/BENCHMARKS.md, machine F's section).
-    worst, fastest, log = _random_walk(safety=True)
-    assert worst < 0.05 and fastest <= 1.0
+def test_under_random_actions_joints_stay_inside_their_ranges_and_below_their_velocity_limits(monkeypatch):
+    # issue 23: seed 7's walk, where the one-step barrier (t_b = 0) let a calf held down by the body's
+    # weight sink 0.039 rad out of its range; over seeds 1 to 15 every walk now stays inside
+    worst, fastest, log = _random_walk(safety=True, seed=7)
+    assert worst == 0 and fastest <= 1.0
     assert 0.5 < log["Safety/intervention_rate"] <= 1 and log["Safety/mean_correction"] > 0.5
     assert log["Perf/nan_resets"] == 0  # the filter's scalars join the others
     unfiltered, too_fast, log = _random_walk(safety=False, steps=100)
     assert unfiltered > 0.1 and too_fast > 1.0  # the test can fail
     assert not any(key.startswith("Safety/") for key in log)
+    monkeypatch.setattr(deploy, "BRAKING_TIME", 0.0)
+    assert _random_walk(safety=True, seed=7)[0] > 0.01  # and fails without the braking distance
 
 
 def test_the_log_says_which_constraint_each_target_was_outside():
