@@ -41,8 +41,8 @@ class SimConfig:
     # policy steps, drawn per env at each reset
     action_delay: Annotated[tuple[int, int], Range(ge=0, ordered="<=")] = (0, 0)
     # fuse the env step's torch work into fewer kernels with torch.compile, at the first step (the
-    # simulator's Warp launches stay outside it): go1-flat 1.06x on an H200, for 6 s more start-up
-    # (18 s when first compiling; 30-40 s on a CPU), so for long runs
+    # simulator's Warp launches stay outside it): go1-flat 1.06x on an H200, 1.00x on an H100, for 6 s
+    # more start-up (18 s when first compiling; 30-40 s on a CPU)
     compile: bool = False
 
 
