@@ -13,7 +13,7 @@ from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import DeviceError
 from tests.env.test_graph_safety import busy
-from tests.sim.test_capture import copy_state
+from tests.sim.test_capture import assert_steps_match, copy_state
 
 NUM_ENVS = 16
 
@@ -36,12 +36,7 @@ def test_compiled_step_matches_eager_from_the_same_state():
         copy_state(eager, compiled)
         expected = eager.step(action)
         got = compiled.step(action)
-        for group, obs in expected.obs.items():
-            torch.testing.assert_close(got.obs[group], obs, atol=1e-4, rtol=1e-4, msg=f"{group} at {t}")
-        torch.testing.assert_close(got.reward, expected.reward, atol=1e-5, rtol=1e-4, msg=f"reward at {t}")
-        assert torch.equal(got.terminated, expected.terminated), t
-        assert torch.equal(got.truncated, expected.truncated), t
-        torch.testing.assert_close(compiled.sim.qpos, eager.sim.qpos, atol=1e-5, rtol=0, msg=f"qpos at {t}")
+        assert_steps_match(got, expected, compiled, eager, t, tol=1e-4)
         dones += int((expected.terminated | expected.truncated).sum())
     assert dones > NUM_ENVS  # resets ran
     assert counters["stats"]["unique_graphs"] > 0  # Dynamo did compile the step

@@ -131,6 +131,17 @@ def copy_state(src: LocomotionEnv, dst: LocomotionEnv) -> None:
     dst.generator.set_state(src.generator.get_state())
 
 
+def assert_steps_match(got, expected, env: LocomotionEnv, reference: LocomotionEnv, t: int, tol: float):
+    """Step `t`'s results and next state in `env` against `reference`'s: observations within `tol`,
+    rewards and joint positions within a tenth of it, terminations and truncations exactly."""
+    for group, obs in expected.obs.items():
+        torch.testing.assert_close(got.obs[group], obs, atol=tol, rtol=tol, msg=f"{group} at {t}")
+    torch.testing.assert_close(got.reward, expected.reward, atol=tol / 10, rtol=tol, msg=f"reward at {t}")
+    assert torch.equal(got.terminated, expected.terminated), t
+    assert torch.equal(got.truncated, expected.truncated), t
+    torch.testing.assert_close(env.sim.qpos, reference.sim.qpos, atol=tol / 10, rtol=0, msg=f"qpos at {t}")
+
+
 @cuda
 @pytest.mark.parametrize("compiled", [False, True], ids=["eager-torch", "sim.compile"])
 def test_captured_env_step_matches_eager_from_the_same_state(compiled):
@@ -152,12 +163,7 @@ def test_captured_env_step_matches_eager_from_the_same_state(compiled):
         expected = eager.step(action)
         got = step()
         assert step.captured == (t >= 2)
-        for group, obs in expected.obs.items():
-            torch.testing.assert_close(got.obs[group], obs, atol=1e-3, rtol=1e-3, msg=f"{group} at {t}")
-        torch.testing.assert_close(got.reward, expected.reward, atol=1e-4, rtol=1e-3, msg=f"reward at {t}")
-        assert torch.equal(got.terminated, expected.terminated), t
-        assert torch.equal(got.truncated, expected.truncated), t
-        torch.testing.assert_close(graphed.sim.qpos, eager.sim.qpos, atol=1e-4, rtol=0, msg=f"qpos at {t}")
+        assert_steps_match(got, expected, graphed, eager, t, tol=1e-3)
         dones += int((expected.terminated | expected.truncated).sum())
     assert step.captured and dones > NUM_ENVS  # the graph replayed resets as well as steps
 
