@@ -40,9 +40,9 @@ class SimConfig:
     decimation: Annotated[int, AT_LEAST_ONE] = 4  # substeps per policy step: 50 Hz
     # policy steps, drawn per env at each reset
     action_delay: Annotated[tuple[int, int], Range(ge=0, ordered="<=")] = (0, 0)
-    # fuse the env step's torch work into fewer kernels with torch.compile, at the first step (the
-    # simulator's Warp launches stay outside it): go1-flat 1.06x on an H200, 1.00x on an H100, for 6 s
-    # more start-up (18 s when first compiling; 30-40 s on a CPU)
+    # fuse the env step's torch work into fewer kernels with torch.compile, at the first two steps (it
+    # breaks at the simulator's Warp launches and at draws from the env's generator); off by default,
+    # as its start-up costs more than it saves in a short run (docs/BENCHMARKS.md, machines H and I)
     compile: bool = False
 
 

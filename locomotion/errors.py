@@ -22,6 +22,12 @@ class LearnerDiverged(RuntimeError):
     """A loss became NaN or infinite; the run stops before saving a broken model."""
 
 
+def first_line(error: BaseException) -> str:
+    """The first line of `error`'s message (for a one-line error), or its type's name when it has none."""
+    lines = str(error).strip().splitlines()
+    return lines[0] if lines else type(error).__name__
+
+
 def unknown_name(kind: str, name: str, valid: Iterable[str], plural: str | None = None) -> UserInputError:
     """`Unknown joint 'FR_hip'. Did you mean 'FR_hip_joint'? Valid joints are: [...]`; `plural` for
     the words that do not just add an s (`bodies`)."""

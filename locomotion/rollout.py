@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any, cast
 import mujoco
 import numpy as np
 
-from locomotion.errors import UserInputError
+from locomotion.errors import UserInputError, first_line
 from locomotion.sim.scene import GROUND, compile_xml
 from locomotion.sim.sensors import sensor_name
 
@@ -276,8 +276,7 @@ def _check_scene(rollout: Rollout, path: Path) -> None:
     try:
         model = compile_xml(rollout.scene_xml, heights)
     except ValueError as e:
-        first_line = (str(e).strip().splitlines() or ["?"])[0]
-        raise UserInputError(f"{path}: its scene_xml does not compile: {first_line}") from None
+        raise UserInputError(f"{path}: its scene_xml does not compile: {first_line(e)}") from None
     problems = [
         (model.nq != rollout.qpos.shape[2], f"{model.nq} joint positions, the file {rollout.qpos.shape[2]}"),
         (

@@ -69,7 +69,14 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=5, help="timed iterations, after 3 of warm-up")
     parser.add_argument("--rows", type=int, default=40, help="rows of each profiler table")
     parser.add_argument("--graph", action="store_true", help="replay the mini-batch steps from a CUDA graph")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a task setting, as train's",
+    )
     args = parser.parse_args()
     if not torch.cuda.is_available():
         parser.error("this profiles the GPU: no CUDA device is available")

@@ -13,7 +13,7 @@ from locomotion.env.commands import VelocityCommand
 from locomotion.env.managers import EpisodeLog, ObservationManager, RewardManager, TerminationManager
 from locomotion.env.randomization import Randomizer
 from locomotion.env.state import RobotState
-from locomotion.errors import DeviceError
+from locomotion.errors import DeviceError, first_line
 from locomotion.robot import load_robot
 from locomotion.rotations import yaw
 from locomotion.sim.batched import BatchedSim
@@ -162,10 +162,9 @@ class LocomotionEnv:
             return self._step(actions)
         except torch._dynamo.exc.BackendCompilerFailed as e:  # raised while compiling only
             cause = e.inner_exception
-            lines = str(cause).strip().splitlines()
             raise DeviceError(
                 f"sim.compile: torch.compile cannot compile the step on {self.device} "
-                f"({type(cause).__name__}: {lines[0] if lines else ''}); set sim.compile=false"
+                f"({type(cause).__name__}: {first_line(cause)}); set sim.compile=false"
             ) from e
 
     def _eager_step(self, actions: torch.Tensor) -> StepResult:

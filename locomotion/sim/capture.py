@@ -31,7 +31,7 @@ from typing import Generic, TypeVar, cast
 import torch
 import warp as wp
 
-from locomotion.errors import UserInputError
+from locomotion.errors import UserInputError, first_line
 
 Out = TypeVar("Out")
 T = TypeVar("T")
@@ -150,9 +150,8 @@ class CapturedStep(Generic[Out]):
             self._launches = None
             if not isinstance(e, RuntimeError):
                 raise
-            first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise UserInputError(
-                f"This step cannot be captured as a CUDA graph ({first_line}); {self._remedy}"
+                f"This step cannot be captured as a CUDA graph ({first_line(e)}); {self._remedy}"
             ) from e
         finally:
             _recording.reset(token)

@@ -16,7 +16,7 @@ from locomotion.algos import ALGORITHMS
 from locomotion.checked_dataclasses import to_dict
 from locomotion.config import TaskConfig, config_from_dict
 from locomotion.deploy import DeployError, PolicySpec, spec_from_dict, spec_json
-from locomotion.errors import UserInputError
+from locomotion.errors import UserInputError, first_line
 from locomotion.files import write_atomic
 from locomotion.policy_spec import flat_ground_spec
 
@@ -75,8 +75,7 @@ def restore_state(
     try:
         load(checkpoint)
     except (RuntimeError, KeyError, ValueError) as e:  # missing, unexpected or misshapen state
-        first_line = str(e).strip().splitlines()[0]
-        raise UserInputError(f"Checkpoint {path} does not fit this task: {first_line}") from None
+        raise UserInputError(f"Checkpoint {path} does not fit this task: {first_line(e)}") from None
     return int(checkpoint["iter"]) + 1
 
 

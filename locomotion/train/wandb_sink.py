@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from locomotion.errors import UserInputError
+from locomotion.errors import UserInputError, first_line
 
 LOGGERS = ("tensorboard", "wandb")
 
@@ -62,9 +62,8 @@ class WandbSink:
                 settings=wandb.Settings(silent=True, console="off"),
             )
         except wandb.errors.Error as e:
-            first_line = (str(e).strip().splitlines() or [type(e).__name__])[0]
             raise UserInputError(
-                f"W&B did not start: {first_line} (run `wandb login`, or set WANDB_MODE=offline)"
+                f"W&B did not start: {first_line(e)} (run `wandb login`, or set WANDB_MODE=offline)"
             ) from None
         self._wandb = wandb
         self._checkpoints = settings.wandb_checkpoints

@@ -18,7 +18,7 @@ from tests.sim.test_capture import assert_steps_match, copy_state
 NUM_ENVS = 16
 
 
-def test_compiled_step_matches_eager_from_the_same_state():
+def test_compiled_step_matches_eager_from_the_same_state(monkeypatch):
     """Each step starts both envs from the same state: resets, randomization, pushes, commands, the
     safety filter and the curriculum all run within the steps, compiled and eager."""
     task = busy("go1-flat+safety")
@@ -30,8 +30,12 @@ def test_compiled_step_matches_eager_from_the_same_state():
         seed=3,
     )
     generator = torch.Generator().manual_seed(0)
+    counters.clear()
     dones = 0
     for t in range(40):
+        # the first two steps compile (the second for the managers' first-call checks); a CUDA graph
+        # records the third, which must then not compile again
+        monkeypatch.setattr(torch._dynamo.config, "error_on_recompile", t >= 2)
         action = 3 * torch.randn(NUM_ENVS, eager.num_actions, generator=generator)
         copy_state(eager, compiled)
         expected = eager.step(action)
