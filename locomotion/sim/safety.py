@@ -44,12 +44,15 @@ is coarse (a soft PD lags its target and overshoots it), which the velocity, loa
 absorb only in part. Under uniform random actions of ±20 (tests/sim/test_safety.py's walk, seeds 1
 to 15) go1's joints stay inside their ranges (with t_b = 0, three walks passed them by up to 0.039
 rad: a calf held down by the body's weight, its motor well inside its 35.5 N·m, sank for five steps
-while the one-step model expected it to stop). g1's ankles still pass theirs, by up to 0.14 rad
-(0.12 with t_b = 0): loads through the foot reach the motors' 50 N·m, and in a walk traced (seed
-4, t_b = 0) an ankle 0.23 rad inside its range, moving out at 2.4 rad/s, was carried 0.12 rad past
-it within two steps while its motor pushed inward at its full 50 N·m; full torque from three steps
-before holds such excursions (docs/BENCHMARKS.md, machine F), which this barrier, reading only the
-joint's own state, does not foresee.
+while the one-step model expected it to stop). g1's ankles stay inside theirs only with α_v = 0.05
+(g1-flat's setting): at 0.5 they passed them by 0.03 to 0.14 rad on every seed, driven by loads
+through the foot beyond the motors' 50 N·m for several steps, which this barrier, reading only the
+joint's own state, does not foresee (ankle targets kept within 10 % of the way from the default
+pose to a limit held them on all 15 walks; within 30 %, on 8). A small α_v slows every joint's
+target, and so the body, and with it those loads; it changes more targets (93 to 94 % of an
+untrained g1 policy's, against 59 to 60 %). The coast term misleads for g1's ankles: their PD
+(ω T ≈ 4) reaches its target within a step and rebounds, so q̇ at a step's end says little of the
+next step (a fit of q_{k+1} − q* on T q̇ gives −0.12 to 0.16, not 1).
 """
 
 from __future__ import annotations

@@ -99,12 +99,18 @@ def test_a_safe_target_is_never_changed_and_numpy_and_torch_agree():
     np.testing.assert_allclose(torch_safe.numpy(), safe, rtol=0, atol=1e-12)
 
 
-def _random_walk(safety: bool, steps: int = 300, num_envs: int = 6, task: str = "go1-flat", seed: int = 1):
+def _random_walk(
+    safety: bool,
+    steps: int = 300,
+    num_envs: int = 6,
+    task: str = "go1-flat",
+    seed: int = 1,
+    overrides: tuple[str, ...] = (),
+):
     """`task` under uniform random actions in ±20 (go1: targets ±5 rad about the default pose): the
     worst excursion past a position limit (rad) and the worst |q̇| / v_max, after each step."""
-    env = LocomotionEnv(
-        load_task(task, (f"safety.enabled={str(safety).lower()}",)), num_envs, device="cpu", seed=seed
-    )
+    cfg = load_task(task, (f"safety.enabled={str(safety).lower()}", *overrides))
+    env = LocomotionEnv(cfg, num_envs, device="cpu", seed=seed)
     low, high = env.state.joint_limits.T
     v_max = torch.as_tensor(env.sim.scene.joints.velocity_limit, dtype=torch.float32)
     generator = torch.Generator().manual_seed(0)
@@ -129,6 +135,14 @@ def test_under_random_actions_joints_stay_inside_their_ranges_and_below_their_ve
     assert not any(key.startswith("Safety/") for key in log)
     monkeypatch.setattr(deploy, "BRAKING_TIME", 0.0)
     assert _random_walk(safety=True, seed=7)[0] > 0.01  # and fails without the braking distance
+
+
+def test_g1_stays_inside_its_ranges_at_its_velocity_alpha():
+    # g1-flat sets α_v = 0.05; at 0.5, seed 4's walk let an ankle roll pass its range by 0.128 rad
+    assert load_task("g1-flat").safety.velocity_alpha == 0.05
+    worst, fastest, _ = _random_walk(safety=True, task="g1-flat", seed=4)
+    assert worst == 0 and fastest <= 1.0
+    assert _random_walk(True, task="g1-flat", seed=4, overrides=("safety.velocity_alpha=0.5",))[0] > 0.05
 
 
 def test_the_log_says_which_constraint_each_target_was_outside():
