@@ -6,19 +6,20 @@ that the env (training, eval, play) and the export's plain-MuJoCo runner filter 
 Per joint, with T the policy period, q, q̇ the joint's state at a policy step k, q*_prev the target
 applied at step k − 1 (q itself after a reset) and e = q − q*_prev its tracking error:
 
-  Model of one step:  q_{k+1} = q* + T q̇ + d,  q̇_{k+1} = q̇.
-    The joint reaches its target, carried on by its present velocity, which it keeps (a joint under
-    a load, a calf under the body's weight, sinks at a steady speed while its PD only balances the
-    load); d is the part of the present error that pushes toward the limit considered (d = max(e, 0)
-    for q_hi, min(e, 0) for q_lo): a load that holds the joint beyond its target, which the PD is not
-    overcoming, is assumed to stay.
+  Model of one step:  q_{k+1} = q* + T q̇ + d.
+    The joint reaches its target, carried on by its present velocity; d is the part of the present
+    error that pushes toward the limit considered (d = max(e, 0) for q_hi, min(e, 0) for q_lo): a
+    load that holds the joint beyond its target, which the PD is not overcoming, is assumed to stay.
+    Its velocity after the step: q̇_{k+1} = (q* − q) / T for V (the PD's own speed), and q̇ kept for
+    P's braking distance (a joint under a load, a calf under the body's weight, sinks at a steady
+    speed while its PD only balances the load).
 
   Barrier:  h(x) ≥ 0 is safe, and each step keeps h(x_{k+1}) ≥ (1 − α) h(x_k) with α in (0, 1],
     so h can shrink by at most the fraction α per step and never crosses zero.
 
   P, positions:  h = distance to the limit − braking distance t_b · (speed toward it), α = α_q:
     h_hi = q_hi − q − t_b max(q̇, 0),  h_lo = q − q_lo − t_b max(−q̇, 0)  (t_b = `BRAKING_TIME`);
-    with q̇_{k+1} = q̇ the braking distance is the same on both sides of the inequality, so
+    the speed being kept, the braking distance is the same on both sides of the inequality, so
     q* ≤ q + α_q h_hi − T q̇ − max(e, 0),   q* ≥ q − α_q h_lo − T q̇ − min(e, 0).
     t_b = 0.06 s (3 policy steps at 50 Hz): the one-step barrier (t_b = 0) let go1's calves sink out
     of their ranges at 1 to 3.4 rad/s (below).
