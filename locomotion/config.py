@@ -55,6 +55,8 @@ class SafetyConfig:
     enabled: bool = False
     position_alpha: Annotated[float, DISCOUNT] = 0.2  # α of the position limits: 1 lets q* reach them
     velocity_alpha: Annotated[float, DISCOUNT] = 0.5  # α of the velocity limits
+    # t_b, s: the position barrier keeps t_b · (speed toward a limit) of braking distance (3 policy steps)
+    braking_time: Annotated[float, NON_NEGATIVE] = 0.06
 
 
 @dataclass(frozen=True)

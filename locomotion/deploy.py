@@ -38,7 +38,7 @@ from typing import Any, NoReturn
 import mujoco
 import numpy as np
 
-SCHEMA_VERSION = 2  # 2: joints' position and velocity limits, the safety filter
+SCHEMA_VERSION = 3  # 2: joints' position and velocity limits, the safety filter; 3: its braking time
 PD_LAW = "tau = clip(kp * (q_target - q) - kd * qdot, -effort_limit, effort_limit)"
 TARGET_LAW = "q_target = default_pos + scale * a"
 COMMAND_ORDER = ("vx", "vy", "yaw_rate")
@@ -108,6 +108,7 @@ class Safety:
     enabled: bool
     position_alpha: float  # α of the position limits' barrier, in (0, 1]
     velocity_alpha: float  # α of the velocity limits' barrier, in (0, 1]
+    braking_time: float  # t_b, s: the position barrier's braking distance per unit of speed, ≥ 0
 
 
 @dataclass(frozen=True)
@@ -202,8 +203,10 @@ def spec_from_dict(raw: Any, where: str) -> PolicySpec:
     if not isinstance(raw, dict):
         raise DeployError(f"{where}: expected a JSON object, got {type(raw).__name__}")
     version = raw.get("schema_version")
-    if version != SCHEMA_VERSION:
-        raise DeployError(f"{where}: schema_version is {version!r}; this runner reads {SCHEMA_VERSION}")
+    if version == 2 and isinstance(raw.get("safety"), dict):  # its filter had no braking distance
+        raw = raw | {"schema_version": 3, "safety": raw["safety"] | {"braking_time": 0.0}}
+    elif version != SCHEMA_VERSION:
+        raise DeployError(f"{where}: schema_version is {version!r}; this runner reads {SCHEMA_VERSION} and 2")
     return _decode(PolicySpec, raw, "", where)
 
 
@@ -335,8 +338,6 @@ Array = Any  # numpy arrays here; the env passes torch tensors [N, nj] to the sa
 
 
 SAFETY_CONSTRAINTS = ("velocity", "position", "effort")  # `safe_intervals`' keys, in the order clipped
-# t_b: the position barrier's braking distance is t_b · (speed toward the limit); 3 policy steps at 50 Hz
-BRAKING_TIME = 0.06  # s
 
 
 def safe_intervals(
@@ -357,13 +358,13 @@ def safe_intervals(
     the policy period. Every operation is elementwise and written once for numpy and torch alike.
     """
     q_low, q_high, v_max, tau_max = limits
-    alpha_q, alpha_v = safety.position_alpha, safety.velocity_alpha
+    alpha_q, alpha_v, t_b = safety.position_alpha, safety.velocity_alpha, safety.braking_time
     error = q - previous  # e = q − q*_prev: a load holding the joint off its target
     drift = (1 - alpha_v) * qd
     coast = q - dt * qd
     # h = distance to the limit − braking distance t_b · (speed toward it)
-    h_low = q - q_low + BRAKING_TIME * qd.clip(max=0)
-    h_high = q_high - q - BRAKING_TIME * qd.clip(min=0)
+    h_low = q - q_low + t_b * qd.clip(max=0)
+    h_high = q_high - q - t_b * qd.clip(min=0)
     return {
         # V: q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max]
         "velocity": (q + dt * (drift - alpha_v * v_max), q + dt * (drift + alpha_v * v_max)),
@@ -438,6 +439,8 @@ class Scene:
             alpha = getattr(spec.safety, name)
             if not 0 < alpha <= 1:
                 raise DeployError(f"{where}: safety.{name} must be in (0, 1], got {alpha}")
+        if not spec.safety.braking_time >= 0:
+            raise DeployError(f"{where}: safety.braking_time must be >= 0, got {spec.safety.braking_time}")
         joints = spec.joints
         if spec.safety.enabled:  # the effort limit's interval divides by kp
             for i, joint in enumerate(joints):

@@ -3,6 +3,7 @@ writes as policy.json, and what play and eval check a checkpoint against."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import inspect
 from collections.abc import Callable, Sequence
@@ -98,7 +99,7 @@ def policy_spec(task: TaskConfig, scene: Scene, sizes: Sequence[tuple[str, int]]
             policy_dt=task.policy_dt,
             action_delay=task.sim.action_delay,
         ),
-        safety=Safety(task.safety.enabled, task.safety.position_alpha, task.safety.velocity_alpha),
+        safety=Safety(**dataclasses.asdict(task.safety)),
         observations=Observations(
             terms=tuple(terms),
             history=group.history,

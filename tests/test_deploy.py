@@ -118,6 +118,17 @@ def _edited(go1_export: Path, tmp_path: Path, edit) -> Path:
     return out
 
 
+def test_a_schema_2_policy_json_reads_its_filter_without_a_braking_distance(go1_export, tmp_path):
+    # schema 2's filter had none: the runner filters as its training did
+    folder = _edited(
+        go1_export,
+        tmp_path,
+        lambda raw: (_set("schema_version", 2)(raw), _set("safety.braking_time", KeyError)(raw)),
+    )
+    assert deploy.load_export(folder).spec.safety.braking_time == 0.0
+    assert deploy.load_export(go1_export).spec.safety.braking_time == 0.06  # schema 3 carries its own
+
+
 def _set(path: str, value: Any) -> Callable[[dict], None]:
     def edit(raw: dict) -> None:
         *parents, leaf = path.split(".")
@@ -135,7 +146,7 @@ def _set(path: str, value: Any) -> Callable[[dict], None]:
 
 
 BAD_SPECS = [
-    ("wrong schema version", _set("schema_version", 1), "schema_version is 1; this runner reads 2"),
+    ("wrong schema version", _set("schema_version", 1), "schema_version is 1; this runner reads 3 and 2"),
     ("missing field", _set("control.decimation", KeyError), "missing field 'control.decimation'"),
     (
         "joint the MJCF lacks",
@@ -146,6 +157,11 @@ BAD_SPECS = [
         "safety rate out of range",
         _set("safety.velocity_alpha", 0.0),
         "safety.velocity_alpha must be in (0, 1], got 0.0",
+    ),
+    (
+        "negative braking time",
+        _set("safety.braking_time", -0.1),
+        "safety.braking_time must be >= 0, got -0.1",
     ),
 ]
 
@@ -220,14 +236,16 @@ def test_the_all_row_weighs_errors_by_counted_steps():
 
 def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_export, tmp_path, monkeypatch):
     spec = deploy.read_spec((go1_export / "policy.json").read_text())
-    assert spec.safety == deploy.Safety(enabled=False, position_alpha=0.2, velocity_alpha=0.5)  # the task's
+    assert spec.safety == deploy.Safety(
+        enabled=False, position_alpha=0.2, velocity_alpha=0.5, braking_time=0.06
+    )  # the task's
     hip, _, calf = spec.joints[:3]
     assert hip.position_range == pytest.approx((-0.863, 0.863)) and hip.velocity_limit == 30.1
     assert calf.effort_limit == 35.55 and calf.velocity_limit == 20.06
     folder = tmp_path / "export"
     shutil.copytree(go1_export, folder)
     raw = json.loads((folder / "policy.json").read_text())
-    raw["safety"] = {"enabled": True, "position_alpha": 0.3, "velocity_alpha": 0.4}
+    raw["safety"] = {"enabled": True, "position_alpha": 0.3, "velocity_alpha": 0.4, "braking_time": 0.05}
     (folder / "policy.json").write_text(json.dumps(raw))
     calls = []
     original = deploy.safe_intervals
@@ -252,7 +270,7 @@ def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_expor
     for _ in range(5):
         controller.step(data, np.array([0.5, 0.0, 0.0]))
         applied.append(data.ctrl[controller.scene.actuators].copy())
-    assert len(calls) == 5 and calls[0][2] == deploy.Safety(True, 0.3, 0.4) and calls[0][3] == 0.02
+    assert len(calls) == 5 and calls[0][2] == deploy.Safety(True, 0.3, 0.4, 0.05) and calls[0][3] == 0.02
     np.testing.assert_array_equal(calls[0][1], calls[0][0])  # after a reset, q*_prev = q: e = 0
     for (_, previous, *_), last in zip(calls[1:], applied, strict=False):
         np.testing.assert_array_equal(previous, last)  # then the target it applied last step

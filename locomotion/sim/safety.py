@@ -18,11 +18,11 @@ applied at step k − 1 (q itself after a reset) and e = q − q*_prev its track
     so h can shrink by at most the fraction α per step and never crosses zero.
 
   P, positions:  h = distance to the limit − braking distance t_b · (speed toward it), α = α_q:
-    h_hi = q_hi − q − t_b max(q̇, 0),  h_lo = q − q_lo − t_b max(−q̇, 0)  (t_b = `BRAKING_TIME`);
+    h_hi = q_hi − q − t_b max(q̇, 0),  h_lo = q − q_lo − t_b max(−q̇, 0)  (t_b = `braking_time`);
     the speed being kept, the braking distance is the same on both sides of the inequality, so
     q* ≤ q + α_q h_hi − T q̇ − max(e, 0),   q* ≥ q − α_q h_lo − T q̇ − min(e, 0).
-    t_b = 0.06 s (3 policy steps at 50 Hz): the one-step barrier (t_b = 0) let go1's calves sink out
-    of their ranges at 1 to 3.4 rad/s (below).
+    By default t_b = 0.06 s (3 policy steps at 50 Hz): the one-step barrier (t_b = 0) let go1's
+    calves sink out of their ranges at 1 to 3.4 rad/s (below).
   V, velocities:  h = v_max − q̇ and h = v_max + q̇, with α = α_v:
     q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max].
   E, effort:  |kp (q* − q) − kd q̇| ≤ τ_max, the PD torque at the step's start:
@@ -58,6 +58,7 @@ next step (a fit of q_{k+1} − q* on T q̇ gives −0.12 to 0.16, not 1).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -95,7 +96,7 @@ class SafetyFilter:
         if not (scene.joints.kp > 0).all():
             raise UserInputError(f"safety.enabled needs kp > 0 on every joint; {scene.robot.name} has kp 0")
         self._sim, self._dt = sim, policy_dt
-        self._spec = Safety(cfg.enabled, cfg.position_alpha, cfg.velocity_alpha)
+        self._spec = Safety(**dataclasses.asdict(cfg))  # the same fields
         device = sim.device
         self._qpos_adr = torch.as_tensor(scene.joint_qpos_adr, device=device)
         self._dof_adr = torch.as_tensor(scene.joint_dof_adr, device=device)

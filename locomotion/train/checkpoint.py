@@ -24,8 +24,9 @@ if TYPE_CHECKING:
     from locomotion.env.env import LocomotionEnv
 
 # 1: the task and observation layout as JSON text, and no policy spec. 2 keeps a policy.json of
-# deploy.SCHEMA_VERSION 2: a new schema version is a new format here, with an upgrade from this one.
-CHECKPOINT_FORMAT = 2
+# deploy.SCHEMA_VERSION 2, 3 of schema 3 (the safety filter's braking time): a new schema version is a
+# new format here, with an upgrade from the one before.
+CHECKPOINT_FORMAT = 3
 _NAME = re.compile(r"model_(\d+)\.pt")
 
 
@@ -153,15 +154,19 @@ class CheckpointMeta:
     def from_dict(cls, raw: Any, where: str) -> CheckpointMeta:
         """The meta a checkpoint holds, checked; one UserInputError naming `where` if it is not one."""
         found = raw.get("format") if isinstance(raw, dict) else None
-        if found not in (1, CHECKPOINT_FORMAT):
+        if found not in (1, 2, CHECKPOINT_FORMAT):
             raise UserInputError(
                 f"{where} is a checkpoint of format {found!r}; this locomotion reads "
-                f"{CHECKPOINT_FORMAT} and 1"
+                f"{CHECKPOINT_FORMAT}, 2 and 1"
             )
         if found == 1 and "algo" in raw:
             _check_algo(raw["algo"], where)
         try:
-            meta = _from_format_1(raw) if found == 1 else cls._decode(raw, where)
+            meta = (
+                _from_format_1(raw)
+                if found == 1
+                else cls._decode(_from_format_2(raw) if found == 2 else raw, where)
+            )
         except (KeyError, ValueError) as e:  # a missing key, bad JSON, a field of the wrong type
             raise UserInputError(f"{where} holds no readable locomotion meta: {e}") from None
         if found == 1:
@@ -192,6 +197,13 @@ def _from_format_1(raw: dict[str, Any]) -> CheckpointMeta:
     sizes = {group: history[group] * sum(t["size"] for t in terms) for group, terms in layout.items()}
     policy_terms = [(t["name"], t["size"]) for t in layout["policy"]]
     return CheckpointMeta(task, sizes, flat_ground_spec(task, policy_terms, raw["algo"]))
+
+
+def _from_format_2(raw: dict[str, Any]) -> dict[str, Any]:
+    """Format 2's safety filter had no braking distance: its task gets braking_time 0, as its spec does
+    (`spec_from_dict` reads schema 2 so)."""
+    task = raw["task"]
+    return raw | {"task": task | {"safety": task.get("safety", {}) | {"braking_time": 0.0}}}
 
 
 def _check_robot_unchanged(raw: dict[str, Any], meta: CheckpointMeta) -> None:

@@ -108,7 +108,7 @@ def test_export_onnx_matches_the_torch_policy(trained_run, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.json", "policy.onnx", "policy.pt2"]
     spec = read_spec((tmp_path / "policy.json").read_text())
     metadata = {p.key: p.value for p in onnx.load(tmp_path / "policy.onnx").metadata_props}
-    assert read_spec(metadata["locomotion_policy"]) == spec and metadata["schema_version"] == "2"
+    assert read_spec(metadata["locomotion_policy"]) == spec and metadata["schema_version"] == "3"
     assert [t.name for t in spec.observations.terms][:2] == ["base_lin_vel", "base_ang_vel"]
     assert len(spec.joints) == 12 and spec.observations.normalizer == "in_graph"
 

@@ -9,14 +9,13 @@ import numpy as np
 import pytest
 import torch
 
-from locomotion import deploy
 from locomotion.config import load_task
-from locomotion.deploy import BRAKING_TIME, Safety, safe_intervals, safe_target
+from locomotion.deploy import Safety, safe_intervals, safe_target
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 
 T = 0.02  # policy period, s
-SAFETY = Safety(enabled=True, position_alpha=0.5, velocity_alpha=0.5)
+SAFETY = Safety(enabled=True, position_alpha=0.5, velocity_alpha=0.5, braking_time=0.06)
 # one joint's limits: q in [−1, 1] rad, |q̇| <= 10 rad/s, |τ| <= 10 N·m; kp = 20, kd = 1
 LIMITS = (np.array([-1.0]), np.array([1.0]), np.array([10.0]), np.array([10.0]))
 KP, KD = np.array([20.0]), np.array([1.0])
@@ -51,7 +50,7 @@ def test_each_constraint_by_hand():
     # at q̇ = 4): the torque kp (q* − q) − kd q̇ stays in ±10 for q* in [(4 − 10)/20, (4 + 10)/20] =
     # [−0.3, 0.7]
     args = (np.array([0.0]), np.array([4.0]), np.array([0.0]))
-    loose = Safety(True, 1.0, 0.5)
+    loose = Safety(True, 1.0, 0.5, 0.06)
     for target, expected in ((0.8, 0.68), (0.5, 0.5), (-0.9, -0.3)):
         safe = safe_target(np.array([target]), safe_intervals(*args, NO_VELOCITY_LIMIT, KP, KD, loose, T))
         assert float(safe[0]) == pytest.approx(expected), target
@@ -61,7 +60,6 @@ def test_the_braking_distance_by_hand():
     # t_b = 0.06 s; no velocity limit, so that V is void. At q = 0.5 moving up at 5 rad/s the joint
     # needs t_b q̇ = 0.3 of its 0.5 to the top: h = 0.2, and P's top is q + α_q h − T q̇ = 0.5 + 0.1
     # − 0.1 = 0.5 (0.65 without the braking distance; E's top is 0.5 + (5 + 10)/20 = 1.25)
-    assert BRAKING_TIME == 0.06
     assert _safe(2.0, 0.5, 5.0, limits=NO_VELOCITY_LIMIT) == pytest.approx(0.5)
     # mirrored at the bottom: q = −0.5 moving down at 5 rad/s, P's bottom −0.5 − 0.1 + 0.1 = −0.5
     assert _safe(-2.0, -0.5, -5.0, limits=NO_VELOCITY_LIMIT) == pytest.approx(-0.5)
@@ -123,7 +121,7 @@ def _random_walk(
     return worst, fastest, env.read_log()
 
 
-def test_under_random_actions_joints_stay_inside_their_ranges_and_below_their_velocity_limits(monkeypatch):
+def test_under_random_actions_joints_stay_inside_their_ranges_and_below_their_velocity_limits():
     # issue 23: seed 7's walk, where the one-step barrier (t_b = 0) let a calf held down by the body's
     # weight sink 0.039 rad out of its range; over seeds 1 to 15 every walk now stays inside
     worst, fastest, log = _random_walk(safety=True, seed=7)
@@ -133,8 +131,9 @@ def test_under_random_actions_joints_stay_inside_their_ranges_and_below_their_ve
     unfiltered, too_fast, log = _random_walk(safety=False, steps=100)
     assert unfiltered > 0.1 and too_fast > 1.0  # the test can fail
     assert not any(key.startswith("Safety/") for key in log)
-    monkeypatch.setattr(deploy, "BRAKING_TIME", 0.0)
-    assert _random_walk(safety=True, seed=7)[0] > 0.01  # and fails without the braking distance
+    assert load_task("go1-flat").safety.braking_time == 0.06
+    no_braking = _random_walk(safety=True, seed=7, overrides=("safety.braking_time=0",))[0]
+    assert no_braking > 0.01  # and fails without the braking distance
 
 
 def test_g1_stays_inside_its_ranges_at_its_velocity_alpha():
@@ -177,5 +176,7 @@ def test_bad_settings_are_one_line():
         load_task("go1-flat", ("safety.position_alpha=0",))
     with pytest.raises(UserInputError, match=r"^safety.velocity_alpha must be in \(0, 1\], got 1.5$"):
         load_task("go1-flat", ("safety.velocity_alpha=1.5",))
+    with pytest.raises(UserInputError, match=r"^safety.braking_time must be >= 0, got -0.1$"):
+        load_task("go1-flat", ("safety.braking_time=-0.1",))
     task = load_task("go1-flat", ("safety.enabled=true",))
     assert dataclasses.replace(task.safety, enabled=False) == load_task("go1-flat").safety  # off by default

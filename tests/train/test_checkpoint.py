@@ -11,7 +11,8 @@ import zipfile
 import pytest
 import torch
 
-from locomotion.deploy import read_spec
+from locomotion.config import SafetyConfig
+from locomotion.deploy import Safety, read_spec
 from locomotion.errors import UserInputError
 from locomotion.export import export
 from locomotion.policy import bundled_policy
@@ -36,16 +37,16 @@ def raw_checkpoint(path) -> dict:
 
 
 @functools.cache
-def _format_2_checkpoint() -> dict:
+def _saved_checkpoint() -> dict:
     path = bundled_policy("go1-flat")
     return raw_checkpoint(path) | {"meta": load_checkpoint(path)["meta"].to_dict()}
 
 
 @pytest.fixture
-def format_2_checkpoint() -> dict:
+def saved_checkpoint() -> dict:
     """The bundled go1-flat policy's checkpoint as this format saves it (its format-1 meta upgraded),
     a copy of its own for each test."""
-    return copy.deepcopy(_format_2_checkpoint())
+    return copy.deepcopy(_saved_checkpoint())
 
 
 def test_a_run_s_checkpoints_are_listed_newest_first_by_iteration(tmp_path):
@@ -70,15 +71,15 @@ def test_a_run_s_checkpoints_are_listed_newest_first_by_iteration(tmp_path):
 
 
 def test_the_newest_checkpoint_that_loads_is_found_with_why_newer_ones_were_skipped(
-    tmp_path, format_2_checkpoint
+    tmp_path, saved_checkpoint
 ):
     assert newest_readable_checkpoint(tmp_path, "cpu") is None  # no checkpoint at all
-    save_atomic(format_2_checkpoint, tmp_path / "model_2.pt")
+    save_atomic(saved_checkpoint, tmp_path / "model_2.pt")
     (tmp_path / "model_3.pt").write_bytes(b"cut short")
     (tmp_path / "model_1.pt").write_bytes(b"older, never read")
     path, checkpoint, skipped = newest_readable_checkpoint(tmp_path, "meta")
-    assert path == tmp_path / "model_2.pt" and checkpoint["iter"] == format_2_checkpoint["iter"]
-    assert checkpoint["meta"] == CheckpointMeta.from_dict(format_2_checkpoint["meta"], "the bundled policy")
+    assert path == tmp_path / "model_2.pt" and checkpoint["iter"] == saved_checkpoint["iter"]
+    assert checkpoint["meta"] == CheckpointMeta.from_dict(saved_checkpoint["meta"], "the bundled policy")
     assert {t.device.type for t in checkpoint["actor_state_dict"].values()} == {"meta"}  # where it was asked
     unreadable = "is not a readable checkpoint (corrupt, empty, or holding objects other than tensors"
     (skip_3,) = skipped
@@ -92,23 +93,23 @@ def test_the_newest_checkpoint_that_loads_is_found_with_why_newer_ones_were_skip
     assert f"; Skipped model_2.pt: {tmp_path / 'model_2.pt'} {unreadable}" in message
 
 
-def test_a_checkpoint_loads_where_asked_and_anything_else_is_one_clear_error(tmp_path, format_2_checkpoint):
+def test_a_checkpoint_loads_where_asked_and_anything_else_is_one_clear_error(tmp_path, saved_checkpoint):
     path = tmp_path / "model_7.pt"
-    save_atomic(format_2_checkpoint, path)
+    save_atomic(saved_checkpoint, path)
     checkpoint = load_checkpoint(path, map_location="meta")
     assert {t.device.type for t in checkpoint["actor_state_dict"].values()} == {"meta"}
     assert isinstance(checkpoint["meta"], CheckpointMeta)
     loaded = load_checkpoint(path)
     assert {t.device.type for t in loaded["actor_state_dict"].values()} == {"cpu"}  # by default
     save_atomic(loaded, tmp_path / "model_8.pt")  # a loaded checkpoint saves its meta as plain data again
-    assert raw_checkpoint(tmp_path / "model_8.pt")["meta"] == format_2_checkpoint["meta"]
+    assert raw_checkpoint(tmp_path / "model_8.pt")["meta"] == saved_checkpoint["meta"]
     names = ("corrupt", "foreign", "no_meta", "no_actor", "a_list")
     corrupt, foreign, no_meta, no_actor, a_list = (tmp_path / f"{name}.pt" for name in names)
     corrupt.write_bytes(b"not a zip file at all")
     torch.save({"weights": torch.zeros(3)}, foreign)
     torch.save({"actor_state_dict": {}}, no_meta)
-    torch.save({"meta": format_2_checkpoint["meta"]}, no_actor)
-    torch.save([format_2_checkpoint], a_list)
+    torch.save({"meta": saved_checkpoint["meta"]}, no_actor)
+    torch.save([saved_checkpoint], a_list)
     exported, older_export = tmp_path / "policy.pt2", tmp_path / "policy.pt"
     for archive, member in ((exported, "policy/archive_format"), (older_export, "policy/code/__torch__.py")):
         with zipfile.ZipFile(archive, "w") as zip_file:
@@ -133,7 +134,7 @@ def test_a_checkpoint_loads_where_asked_and_anything_else_is_one_clear_error(tmp
 
 def test_the_meta_reads_back_as_written_and_holds_the_exported_spec(trained_run, tmp_path):
     raw = raw_checkpoint(trained_run / "model_1.pt")
-    assert raw["meta"]["format"] == CHECKPOINT_FORMAT == 2
+    assert raw["meta"]["format"] == CHECKPOINT_FORMAT == 3
     meta = load_checkpoint(trained_run / "model_1.pt")["meta"]
     assert CheckpointMeta.from_dict(meta.to_dict(), "again") == meta
     assert meta.task.name == "go1-flat" and meta.algo == "ppo"
@@ -146,7 +147,7 @@ def test_the_meta_reads_back_as_written_and_holds_the_exported_spec(trained_run,
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (lambda meta: meta | {"format": 3}, "is a checkpoint of format 3; this locomotion reads 2 and 1"),
+        (lambda meta: meta | {"format": 4}, "is a checkpoint of format 4; this locomotion reads 3, 2 and 1"),
         (lambda meta: [meta], "is a checkpoint of format None"),
         (
             lambda meta: meta | {"task": meta["task"] | {"episode_length_s": "long"}},
@@ -159,10 +160,8 @@ def test_the_meta_reads_back_as_written_and_holds_the_exported_spec(trained_run,
         (lambda meta: meta | {"obs_sizes": {"policy": "48"}}, "holds no readable locomotion meta: obs_sizes"),
     ],
 )
-def test_a_meta_of_another_format_or_broken_is_one_clear_error(
-    format_2_checkpoint, tmp_path, change, message
-):
-    checkpoint = format_2_checkpoint
+def test_a_meta_of_another_format_or_broken_is_one_clear_error(saved_checkpoint, tmp_path, change, message):
+    checkpoint = saved_checkpoint
     path = tmp_path / "model_1.pt"
     save_atomic(checkpoint | {"meta": change(checkpoint["meta"])}, path)
     with pytest.raises(UserInputError, match=f"{path}.*{message}"):
@@ -178,7 +177,20 @@ def test_a_format_1_checkpoint_reads_with_its_spec_made_from_its_robot():
     assert [j.default_pos for j in meta.spec.joints] == raw["default_joint_pos"]
     assert meta.spec.task == meta.task.name == "go1-flat" and meta.algo == "ppo"
     assert meta.obs_sizes["policy"] == 48 and set(meta.obs_sizes) == set(meta.task.observations)
-    assert CheckpointMeta.from_dict(meta.to_dict(), "upgraded") == meta  # and saves as format 2
+    assert CheckpointMeta.from_dict(meta.to_dict(), "upgraded") == meta  # and saves as format 3
+
+
+def test_a_format_2_checkpoint_s_safety_filter_reads_without_its_braking_distance(saved_checkpoint):
+    # format 2 (schema 2): a safety filter without braking_time, in the task and in the spec alike
+    meta = saved_checkpoint["meta"]
+    task = meta["task"] | {"safety": {"enabled": True, "position_alpha": 0.3, "velocity_alpha": 0.4}}
+    spec = meta["spec"] | {"schema_version": 2, "safety": task["safety"]}
+    read = CheckpointMeta.from_dict(meta | {"format": 2, "task": task, "spec": spec}, "format 2")
+    assert read.task.safety == SafetyConfig(
+        enabled=True, position_alpha=0.3, velocity_alpha=0.4, braking_time=0.0
+    )
+    assert read.spec.safety == Safety(enabled=True, position_alpha=0.3, velocity_alpha=0.4, braking_time=0.0)
+    assert read.to_dict()["format"] == 3 and read.to_dict()["spec"]["schema_version"] == 3
 
 
 def test_a_format_1_checkpoint_with_broken_json_is_one_clear_error(tmp_path):
@@ -207,10 +219,10 @@ def test_a_format_1_checkpoint_whose_robot_changed_is_refused(tmp_path):
         load_checkpoint(path)
 
 
-def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(format_2_checkpoint, tmp_path):
+def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(saved_checkpoint, tmp_path):
     format_1 = raw_checkpoint(bundled_policy("go1-flat"))
     for name, checkpoint, meta in (
-        ("model_1.pt", format_2_checkpoint, {"spec": format_2_checkpoint["meta"]["spec"] | {"algo": "dqn"}}),
+        ("model_1.pt", saved_checkpoint, {"spec": saved_checkpoint["meta"]["spec"] | {"algo": "dqn"}}),
         ("model_0.pt", format_1, {"algo": "dqn"}),  # named before its spec is made from the robot
     ):
         path = tmp_path / name
@@ -222,10 +234,10 @@ def test_a_policy_of_an_unknown_algorithm_is_named_with_the_valid_ones(format_2_
         )
 
 
-def test_a_spec_that_does_not_read_names_the_checkpoint_and_the_field(format_2_checkpoint, tmp_path):
+def test_a_spec_that_does_not_read_names_the_checkpoint_and_the_field(saved_checkpoint, tmp_path):
     path = tmp_path / "model_1.pt"
-    meta = format_2_checkpoint["meta"]
-    save_atomic(format_2_checkpoint | {"meta": meta | {"spec": meta["spec"] | {"algo": 7}}}, path)
+    meta = saved_checkpoint["meta"]
+    save_atomic(saved_checkpoint | {"meta": meta | {"spec": meta["spec"] | {"algo": 7}}}, path)
     with pytest.raises(UserInputError) as error:
         load_checkpoint(path)
     assert (
@@ -235,10 +247,10 @@ def test_a_spec_that_does_not_read_names_the_checkpoint_and_the_field(format_2_c
 
 
 def test_restoring_goes_on_at_the_next_iteration_or_names_why_the_state_does_not_fit(
-    format_2_checkpoint, tmp_path
+    saved_checkpoint, tmp_path
 ):
     path = tmp_path / "model_1.pt"
-    save_atomic(format_2_checkpoint, path)
+    save_atomic(saved_checkpoint, path)
     checkpoint = load_checkpoint(path)
     loaded = []
     assert restore_state(checkpoint, path, "ppo", loaded.append) == checkpoint["iter"] + 1
