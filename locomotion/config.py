@@ -418,4 +418,7 @@ def read_config(path: Path, overrides: tuple[str, ...] = ()) -> TaskConfig:
         raise UserInputError(f"No resolved config at {path}: is this a run directory?") from None
     except json.JSONDecodeError as e:
         raise UserInputError(f"Corrupt config {path}: {e}") from None
+    if isinstance(raw, dict) and isinstance(raw.get("safety"), dict):
+        # `save_config` writes every field: without braking_time, the run trained before it existed
+        raw["safety"].setdefault("braking_time", 0.0)
     return config_from_dict(raw, overrides)

@@ -203,8 +203,13 @@ def spec_from_dict(raw: Any, where: str) -> PolicySpec:
     if not isinstance(raw, dict):
         raise DeployError(f"{where}: expected a JSON object, got {type(raw).__name__}")
     version = raw.get("schema_version")
-    if version == 2 and isinstance(raw.get("safety"), dict):  # its filter had no braking distance
-        raw = raw | {"schema_version": 3, "safety": raw["safety"] | {"braking_time": 0.0}}
+    if version == 2:  # its safety filter had no braking distance
+        safety = raw.get("safety")
+        raw = (
+            raw
+            | {"schema_version": 3}
+            | ({"safety": {"braking_time": 0.0} | safety} if isinstance(safety, dict) else {})
+        )
     elif version != SCHEMA_VERSION:
         raise DeployError(f"{where}: schema_version is {version!r}; this runner reads {SCHEMA_VERSION} and 2")
     return _decode(PolicySpec, raw, "", where)

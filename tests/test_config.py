@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from locomotion.config import bundled_tasks, config_from_dict, for_play, load_task, read_config, save_config
@@ -75,6 +77,15 @@ def test_resolved_config_round_trips(tmp_path):
     task = load_task("g1-flat", ("rewards.alive.weight=0.3",))
     save_config(task, tmp_path / "config.json")
     assert read_config(tmp_path / "config.json") == task
+
+
+def test_a_run_from_before_the_braking_time_reads_without_one(tmp_path):
+    # its config.json has no safety.braking_time, and its filter trained without a braking distance
+    save_config(load_task("go1-flat", ("safety.enabled=true",)), tmp_path / "config.json")
+    raw = json.loads((tmp_path / "config.json").read_text())
+    assert raw["safety"].pop("braking_time") == 0.06
+    (tmp_path / "config.json").write_text(json.dumps(raw))
+    assert read_config(tmp_path / "config.json").safety.braking_time == 0.0
 
 
 def test_the_command_curriculum_follows_a_reward_term_of_the_task():

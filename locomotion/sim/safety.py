@@ -46,7 +46,7 @@ absorb only in part. Under uniform random actions of ±20 (tests/sim/test_safety
 to 15) go1's joints stay inside their ranges (with t_b = 0, three walks passed them by up to 0.039
 rad: a calf held down by the body's weight, its motor well inside its 35.5 N·m, sank for five steps
 while the one-step model expected it to stop). g1's ankles stay inside theirs only with α_v = 0.05
-(g1-flat's setting): at 0.5 they passed them by 0.03 to 0.14 rad on every seed, driven by loads
+(g1-flat's and g1-rough's setting): at 0.5 they passed them by 0.03 to 0.14 rad on every seed, driven by loads
 through the foot beyond the motors' 50 N·m for several steps, which this barrier, reading only the
 joint's own state, does not foresee (ankle targets kept within 10 % of the way from the default
 pose to a limit held them on all 15 walks; within 30 %, on 8). A small α_v slows every joint's

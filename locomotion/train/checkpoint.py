@@ -203,7 +203,9 @@ def _from_format_2(raw: dict[str, Any]) -> dict[str, Any]:
     """Format 2's safety filter had no braking distance: its task gets braking_time 0, as its spec does
     (`spec_from_dict` reads schema 2 so)."""
     task = raw["task"]
-    return raw | {"task": task | {"safety": task.get("safety", {}) | {"braking_time": 0.0}}}
+    if not isinstance(task, dict) or not isinstance(task.get("safety", {}), dict):
+        return raw  # decoding names what is wrong
+    return raw | {"task": task | {"safety": {"braking_time": 0.0} | task.get("safety", {})}}
 
 
 def _check_robot_unchanged(raw: dict[str, Any], meta: CheckpointMeta) -> None:
