@@ -1,0 +1,83 @@
+"""tools/bench_sitting.py: the order of a sitting, that a repeated command resumes it, that a failed
+run is recorded and the sitting goes on, and the ratio its table reports."""
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TOOL = Path(__file__).resolve().parent.parent / "tools" / "bench_sitting.py"
+spec = importlib.util.spec_from_file_location("bench_sitting", TOOL)
+assert spec is not None and spec.loader is not None
+sitting_tool = importlib.util.module_from_spec(spec)
+sys.modules["bench_sitting"] = sitting_tool  # dataclasses look their module up there
+spec.loader.exec_module(sitting_tool)
+
+
+def test_each_checkout_runs_each_case_and_go1_flat_alternates_baseline_head_head_baseline():
+    runs = [run for run in sitting_tool.plan() if isinstance(run, sitting_tool.Run)]
+    assert [run.checkout for run in runs[:4]] == ["baseline", "head", "head", "baseline"]
+    assert len({run.key for run in runs}) == len(runs)
+    cases = {(run.task, run.num_envs) for run in runs}
+    assert {("g1-flat", 4096), ("go1-rough", 4096), ("go1-flat", 32768)} <= cases
+    for case in cases:
+        assert {run.checkout for run in runs if (run.task, run.num_envs) == case} == {"baseline", "head"}
+
+
+class CutOff(BaseException):
+    """The machine taken back mid-run: nothing is written."""
+
+
+def test_a_repeated_command_runs_only_what_is_left_and_a_failure_is_recorded(tmp_path, monkeypatch):
+    planned = [run.key for run in sitting_tool.plan()]
+    # the second run fails; during the third the device call's time runs out
+    faults = {planned[1]: SystemExit("train failed (1): out of memory"), planned[2]: CutOff()}
+    calls: list[str] = []
+
+    def execute(run, baseline, iterations, skip):
+        calls.append(run.key)
+        if run.key in faults:
+            raise faults.pop(run.key)
+        return {"env_steps_per_s": 1000}
+
+    monkeypatch.setattr(sitting_tool, "execute", execute)
+    monkeypatch.setattr(sitting_tool, "machine", lambda: {"card": "test"})
+    args = argparse.Namespace(out=tmp_path / "s.jsonl", baseline=tmp_path, iterations=3, skip=1)
+    with pytest.raises(CutOff):
+        sitting_tool.sitting(args)
+    rows = sitting_tool.read_rows(args.out)
+    assert [row["key"] for row in rows] == calls[:2]
+    assert "error" not in rows[0] and "out of memory" in rows[1]["error"]
+    calls.clear()
+    sitting_tool.sitting(args)
+    assert calls == planned[2:]  # the interrupted run again, and the rest; not the first two
+    assert [row["key"] for row in sitting_tool.read_rows(args.out)] == planned
+
+
+def test_the_table_gives_heads_mean_over_the_baselines_mean():
+    def row(checkout, rate, task="go1-flat"):
+        return {"checkout": checkout, "task": task, "num_envs": 4096, "env_steps_per_s": rate,
+                "collection_steps_per_s": 2 * rate, "seconds_to_iteration_0": 9.5}  # fmt: skip
+
+    rows = [row("baseline", 100_000), row("head", 300_000), row("head", 330_000), row("baseline", 120_000)]
+    rows += [
+        row("head", 50_000, task="g1-flat"),
+        {"robot": "go1", "num_envs": 4096, "env_steps_per_s": 9 * 10**5},
+    ]
+    rows.append({"key": "baseline g1-flat 4096 0 ", "checkout": "baseline", "task": "g1-flat", "error": "x"})
+    text = sitting_tool.table(rows)
+    go1 = next(line for line in text.splitlines() if line.startswith("| go1-flat"))
+    assert "| 100,000, 120,000 | 300,000, 330,000 | 2.86× | 600,000, 660,000 |" in go1  # 315,000 / 110,000
+    g1 = next(line for line in text.splitlines() if line.startswith("| g1-flat"))
+    assert "| - | 50,000 | - |" in g1  # its baseline failed: no ratio
+    assert "900,000 env steps/s" in text and "failed: baseline g1-flat 4096 0" in text
+
+
+def test_a_baseline_that_is_not_a_checkout_is_one_line(tmp_path):
+    command = [sys.executable, str(TOOL), "--out", str(tmp_path / "s.jsonl"), "--baseline"]
+    result = subprocess.run([*command, str(tmp_path / "nowhere")], capture_output=True, text=True)
+    assert result.returncode == 2 and f"--baseline {tmp_path / 'nowhere'} is not a checkout" in result.stderr
+    assert not (tmp_path / "s.jsonl").exists()
