@@ -2,7 +2,7 @@
 
     out/
       runs/<key>=<value>/seed_<s>/   a run directory each (+ eval/, done.json once finished)
-      report.md, learning_curves.png, terrain_level.png, terrain_matrix.png
+      report.md, learning_curves.png, terrain_level.png, top_two_share.png, terrain_matrix.png
 
 Runs go one after another in this process. A run without done.json (one a kill interrupted) is
 started again from scratch; finished ones are skipped, so re-running the same command resumes. A
@@ -23,6 +23,9 @@ from locomotion.figures import save_curves, save_heatmaps
 from locomotion.train.logger import read_metrics
 from locomotion.train.request import TrainRequest
 from locomotion.train.runner import train
+
+# the curriculum's final values in the table: the mean level and the share on the top two levels
+CURRICULUM_TAGS = ("Curriculum/mean_level", "Curriculum/top_two_share")
 
 
 def run_ablation(ablation: Ablation) -> Path:
@@ -100,6 +103,7 @@ def write_report(ablation: Ablation) -> Path:
     for tag, name, ylabel in (
         ("Train/mean_step_reward", "learning_curves.png", "mean reward per step"),
         ("Curriculum/mean_level", "terrain_level.png", "mean terrain level"),
+        ("Curriculum/top_two_share", "top_two_share.png", "share of robots on the top two levels"),
     ):
         curves = {ablation.label(v): c for v, ms in metrics.items() if (c := _curve(ms, tag)) is not None}
         if curves:
@@ -134,6 +138,7 @@ def write_report(ablation: Ablation) -> Path:
         "final mean return",
         "learning speed",
         "final terrain level",
+        "final top-two share",
         "intervention rate",
         *metric_names,
     ]
@@ -147,12 +152,12 @@ def write_report(ablation: Ablation) -> Path:
         returns = [[v for *_, v in m["Train/mean_reward"]] for m in ms if "Train/mean_reward" in m]
         final_return = [r[-1] for r in returns]
         speed = [float(np.mean(r)) for r in returns]
-        levels = [m["Curriculum/mean_level"][-1][2] for m in ms if "Curriculum/mean_level" in m]
+        levels, top_two = ([m[tag][-1][2] for m in ms if tag in m] for tag in CURRICULUM_TAGS)
         rate = "Safety/intervention_rate"
         interventions = [float(np.mean([v for *_, v in m[rate]])) for m in ms if rate in m]
         cells = [
             f"`{ablation.label(value)}`",
-            *(_mean_std(x) if x else "-" for x in (final_return, speed, levels, interventions)),
+            *(_mean_std(x) if x else "-" for x in (final_return, speed, levels, top_two, interventions)),
         ]
         cells += [_mean_std([d["summary"][m] for d in done[value]]) for m in metric_names]
         lines.append("| " + " | ".join(cells) + " |")

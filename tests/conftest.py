@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 import os
 import signal
 import subprocess
 import sys
 import time
+import types
 from collections.abc import Callable
 from pathlib import Path
 
@@ -73,6 +75,19 @@ def run_cli(
         cwd=cwd,
         env=os.environ | (env or {}),
     )
+
+
+TOOLS = Path(__file__).resolve().parent.parent / "tools"
+
+
+def load_tool(name: str) -> types.ModuleType:
+    """tools/NAME.py as a module, for tests of its functions (registered in sys.modules, where
+    dataclasses look their module up)."""
+    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = sys.modules[name] = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 # Training that takes a fraction of a second per iteration on the CPU: small networks, short rollouts,

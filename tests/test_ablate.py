@@ -21,11 +21,14 @@ RUNS = {
 }
 
 
-def _write_run(run_dir: Path, returns: list[float], rates: list[float] | None, error: float) -> None:
+def _write_run(
+    run_dir: Path, returns: list[float], rates: list[float] | None, error: float, logged: dict | None = None
+) -> None:
+    """A finished run; `logged`: more tags' values at iterations 0.. ."""
     run_dir.mkdir(parents=True)
+    series = {"Train/mean_reward": returns, "Safety/intervention_rate": rates or []} | (logged or {})
     rows = ["iteration,wall_time_s,tag,value"]
-    rows += [f"{i},{i},Train/mean_reward,{v}" for i, v in enumerate(returns)]
-    rows += [f"{i},{i},Safety/intervention_rate,{v}" for i, v in enumerate(rates or [])]
+    rows += [f"{i},{i},{tag},{v}" for tag, values in series.items() for i, v in enumerate(values)]
     (run_dir / "metrics.csv").write_text("\n".join(rows) + "\n")
     done = {"checkpoint": "model_2.pt", "summary": {"lin_vel_error": error}, "matrix": []}
     (run_dir / DONE).write_text(json.dumps(done))
@@ -38,15 +41,40 @@ def test_the_table_shows_learning_speed_and_intervention_rate(tmp_path):
             _write_run(ablation.run_dir(value, seed), returns, rates, error=0.1 * (seed + 1))
     report = write_report(ablation).read_text()
     header, _, on, off = (line.rstrip(" |") for line in report.splitlines()[-4:])
-    assert header.split(" | ")[1:5] == [
+    assert header.split(" | ")[1:6] == [
         "final mean return",
         "learning speed",
         "final terrain level",
+        "final top-two share",
         "intervention rate",
     ]
     # on: final returns 3, 5; speeds mean(1, 2, 3) = 2 and 4; rates mean(.2, .4, .6) = .4 and .1
-    assert on.split(" | ")[1:6] == ["4.000 ± 1.000", "3.000 ± 1.000", "-", "0.250 ± 0.150", "0.150 ± 0.050"]
-    assert off.split(" | ")[1:6] == ["3.000 ± 1.000", "3.000 ± 1.000", "-", "-", "0.150 ± 0.050"]
+    assert on.split(" | ")[1:7] == [
+        "4.000 ± 1.000",
+        "3.000 ± 1.000",
+        "-",
+        "-",
+        "0.250 ± 0.150",
+        "0.150 ± 0.050",
+    ]
+    assert off.split(" | ")[1:7] == ["3.000 ± 1.000", "3.000 ± 1.000", "-", "-", "-", "0.150 ± 0.050"]
+
+
+def test_the_table_shows_each_variants_final_curriculum_level_and_top_two_share(tmp_path):
+    ablation = Ablation(
+        "go1-rough", "terrain.top_level_restart", ("1.0", "0.0"), 2, 2, None, tmp_path, "cpu", 8
+    )
+    # per variant and seed: mean level and top-two share at iterations 0, 1 (the table takes the last)
+    curricula = {"1.0": [(2, 5), (4, 7)], "0.0": [(3, 8), (1, 9)]}
+    for value, finals in curricula.items():
+        for seed, (level, top_two) in enumerate(finals):
+            logged = {"Curriculum/mean_level": [0.5, level], "Curriculum/top_two_share": [0.0, top_two / 10]}
+            _write_run(ablation.run_dir(value, seed), [1.0, 1.0], None, 0.1, logged)
+    report = write_report(ablation).read_text()
+    restart, stay = (line.split(" | ")[3:5] for line in report.splitlines()[-2:])
+    assert restart == ["3.000 ± 1.000", "0.600 ± 0.100"]
+    assert stay == ["2.000 ± 1.000", "0.850 ± 0.050"]
+    assert (tmp_path / "top_two_share.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize(

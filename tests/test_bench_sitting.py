@@ -2,19 +2,15 @@
 run is recorded and the sitting goes on, and the ratio its table reports."""
 
 import argparse
-import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-TOOL = Path(__file__).resolve().parent.parent / "tools" / "bench_sitting.py"
-spec = importlib.util.spec_from_file_location("bench_sitting", TOOL)
-assert spec is not None and spec.loader is not None
-sitting_tool = importlib.util.module_from_spec(spec)
-sys.modules["bench_sitting"] = sitting_tool  # dataclasses look their module up there
-spec.loader.exec_module(sitting_tool)
+from tests.conftest import TOOLS, load_tool
+
+sitting_tool = load_tool("bench_sitting")
+TOOL = TOOLS / "bench_sitting.py"
 
 
 def test_each_checkout_runs_each_case_and_go1_flat_alternates_baseline_head_head_baseline():

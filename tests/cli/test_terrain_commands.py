@@ -3,8 +3,11 @@ tiny terrain."""
 
 from __future__ import annotations
 
+import csv
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,8 +18,9 @@ from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 from locomotion.paths import data_dir
-from locomotion.train.checkpoint import load_checkpoint, save_atomic
-from tests.conftest import run_cli
+from locomotion.train.checkpoint import checkpoints, iteration_of, load_checkpoint, save_atomic
+from locomotion.train.logger import read_metrics
+from tests.conftest import TOOLS, load_tool, run_cli
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -110,7 +114,13 @@ def test_ablate_writes_every_file_of_the_report_and_skips_finished_runs(tiny_tas
     ]
     result = run_cli(*argv)
     assert result.returncode == 0, result.stderr
-    for name in ("report.md", "learning_curves.png", "terrain_level.png", "terrain_matrix.png"):
+    for name in (
+        "report.md",
+        "learning_curves.png",
+        "terrain_level.png",
+        "top_two_share.png",
+        "terrain_matrix.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     for value in ("true", "false"):
         run_dir = out / "runs" / f"terrain.curriculum={value}" / "seed_0"
@@ -172,3 +182,57 @@ def test_a_resumed_checkpoint_without_curricula_says_they_start_over(tiny_run, t
 
     result, _, _ = resume_doctored(tiny_run, tmp_path, drop_curricula)
     assert "model_0.pt holds no curriculum state: the curricula start over" in result.stdout
+
+
+matrix_curve = load_tool("matrix_curve")
+
+
+def test_a_matrix_curve_row_means_the_cells_overall_and_per_type():
+    matrix = [
+        {"type": "stairs_up", "level": 0, "success_rate": 1.0},
+        {"type": "stairs_up", "level": 1, "success_rate": 0.5},
+        {"type": "wave", "level": 0, "success_rate": 0.5},
+        {"type": "wave", "level": 1, "success_rate": 0.0},
+    ]
+    row = matrix_curve.curve_row(10, 1.234, {"mean_level": 0.75, "top_two_share": 0.5}, matrix)
+    assert row == {
+        "iteration": 10,
+        "minutes": 1.23,
+        "mean_level": 0.75,
+        "top_two_share": 0.5,
+        "mean_success": 0.5,
+        "success_stairs_up": 0.75,
+        "success_wave": 0.25,
+    }
+    assert matrix_curve.evaluated(5, 2) == [0, 2, 4]
+    assert matrix_curve.evaluated(5, 3) == [0, 3, 4]  # and the last
+    assert matrix_curve.evaluated(1, 4) == [0]
+
+
+def test_matrix_curve_evaluates_each_checkpoint_of_a_run(tiny_run):
+    result = subprocess.run(
+        [sys.executable, str(TOOLS / "matrix_curve.py"), str(tiny_run), "--device", "cpu"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr
+    with open(tiny_run / "matrix_curve.csv") as f:
+        rows = list(csv.DictReader(f))
+    iterations = sorted(iteration_of(p) for p in checkpoints(tiny_run))
+    assert [int(row["iteration"]) for row in rows] == iterations
+    logged = {it: value for it, _, value in read_metrics(tiny_run)["Curriculum/mean_level"]}
+    for row in rows:
+        assert float(row["mean_level"]) == pytest.approx(logged[int(row["iteration"])], abs=5e-4)
+        assert 0 <= float(row["mean_success"]) <= 1
+        assert {"top_two_share", "success_stairs_up", "success_wave"} <= set(row)
+
+
+def test_matrix_curve_of_a_flat_run_is_one_line(trained_run):
+    result = subprocess.run(
+        [sys.executable, str(TOOLS / "matrix_curve.py"), str(trained_run), "--device", "cpu"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 1
+    message = f"{trained_run}: Task 'go1-flat' has no terrain grid (terrain.kind = 'plane')"
+    assert result.stderr.strip().splitlines() == [message]
