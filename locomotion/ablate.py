@@ -4,6 +4,9 @@
       runs/<key>=<value>/seed_<s>/   a run directory each (+ eval/, done.json once finished)
       report.md, learning_curves.png, terrain_level.png, top_two_share.png, terrain_matrix.png
 
+With a bar (`--bar`), every run's checkpoints are also evaluated for the first that meets it, and
+the report gives each variant's median and worst minutes and iterations to it over the seeds.
+
 Runs go one after another in this process. A run without done.json (one a kill interrupted) is
 started again from scratch; finished ones are skipped, so re-running the same command resumes. A
 finished run trained with other settings (algorithm, `--set`, budget, envs) is refused, not reused.
@@ -11,6 +14,7 @@ finished run trained with other settings (algorithm, `--set`, budget, envs) is r
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -18,8 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from locomotion.ablation import DONE, Ablation
+from locomotion.bar import Bar
 from locomotion.evaluate import eval_env, evaluate, save_terrain_matrix, terrain_matrix
 from locomotion.figures import save_curves, save_heatmaps
+from locomotion.time_to_bar import eval_curve, over_seeds, to_bar
 from locomotion.train.logger import read_metrics
 from locomotion.train.request import TrainRequest
 from locomotion.train.runner import train
@@ -36,10 +42,24 @@ def run_ablation(ablation: Ablation) -> Path:
             run_dir = ablation.run_dir(value, seed)
             if (run_dir / DONE).exists():
                 print(f"[ablate] {ablation.label(value)} seed {seed}: finished earlier, skipped")
-                continue
-            shutil.rmtree(run_dir, ignore_errors=True)  # `train` makes it afresh
-            _train_and_evaluate(ablation, value, seed, run_dir)
+            else:
+                shutil.rmtree(run_dir, ignore_errors=True)  # `train` makes it afresh
+                _train_and_evaluate(ablation, value, seed, run_dir)
+            if ablation.bar is not None:
+                _time_to_bar(ablation, ablation.bar, run_dir)
     return write_report(ablation)
+
+
+def _time_to_bar(ablation: Ablation, bar: Bar, run_dir: Path) -> None:
+    """Put the run's time to `bar` (`time_to_bar.to_bar`) in its done.json, unless it is there."""
+    done = json.loads((run_dir / DONE).read_text())
+    wanted = {"bar": dataclasses.asdict(bar), "every": ablation.bar_every}
+    if {key: done.get("to_bar", {}).get(key) for key in wanted} == wanted:
+        return
+    print(f"[ablate] {run_dir}: evaluating its checkpoints for the bar")
+    rows = eval_curve(run_dir, bar, ablation.bar_every, ablation.device)
+    done["to_bar"] = wanted | to_bar(rows)
+    (run_dir / DONE).write_text(json.dumps(done, indent=2) + "\n")
 
 
 def _train_and_evaluate(ablation: Ablation, value: str, seed: int, run_dir: Path) -> None:
@@ -132,6 +152,8 @@ def write_report(ablation: Ablation) -> Path:
     ]
     for title, name in figures:
         lines += [f"## {title[0].upper() + title[1:]}", "", f"![{title}]({name})", ""]
+    if ablation.bar is not None:
+        lines += _bar_section(ablation, ablation.bar, done)
     metric_names = list(next(iter(done.values()))[0]["summary"])
     header = [
         "variant",
@@ -164,6 +186,45 @@ def write_report(ablation: Ablation) -> Path:
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _bar_section(ablation: Ablation, bar: Bar, done: dict[str, list[dict]]) -> list[str]:
+    """Per variant: the median and worst minutes and iterations to the bar over the seeds, whether
+    every seed held it at every later evaluated checkpoint, and each seed's own."""
+    interval = getattr(ablation.task(ablation.values[0]).algo, ablation.algo).save_interval
+    evaluated = (
+        "every one"
+        if ablation.bar_every == 1
+        else f"every {ablation.bar_every}-th, and those just before the first meeting it"
+    )
+    lines = [
+        "## Time to the bar",
+        "",
+        f"The bar: lin-vel error ≤ {bar.lin} m/s, yaw-rate error ≤ {bar.yaw} rad/s and falls ≤ "
+        f"{bar.falls:.0%} in `locomotion eval`. Of each run's checkpoints (every {interval} iterations) "
+        f"{evaluated} was evaluated; held: every later evaluated checkpoint met it too. Minutes are "
+        "training time (metrics.csv's `wall_time_s`).",
+        "",
+        "| variant | median minutes | worst minutes | median iterations | worst iterations "
+        "| every seed held it | per seed: minutes (iteration), held |",
+        "| --- | ---: | ---: | ---: | ---: | --- | --- |",
+    ]
+    for value, runs in done.items():
+        seeds = [d["to_bar"] for d in runs]
+        summary = over_seeds(seeds)
+        per_seed = ", ".join(
+            "not met" if r["minutes_to_bar"] is None
+            else f"{r['minutes_to_bar']} ({r['iteration_to_bar']}), {'held' if r['holds_after'] else 'lost'}"
+            for r in seeds
+        )  # fmt: skip
+        cells = [
+            summary[f"{which}_{unit}_to_bar"]
+            for unit in ("minutes", "iterations")
+            for which in ("median", "worst")
+        ]
+        held = "yes" if summary["every_seed_holds"] else "no"
+        lines.append(f"| `{ablation.label(value)}` | {' | '.join(map(str, cells))} | {held} | {per_seed} |")
+    return [*lines, ""]
 
 
 def _mean_matrix(matrices: list[list[dict]]) -> list[dict]:

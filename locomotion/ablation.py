@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from locomotion.algos import ALGORITHMS, DEFAULT_ALGORITHM
+from locomotion.bar import Bar
 from locomotion.config import TaskConfig, load_task
 from locomotion.env.terms import check_terms
 from locomotion.errors import UserInputError
@@ -32,6 +33,10 @@ class Ablation:
     num_envs: int
     overrides: tuple[str, ...] = ()  # `--set key=value` for every variant
     algo: str = DEFAULT_ALGORITHM  # a name in locomotion.algos.ALGORITHMS
+    # `--bar`: each run's first checkpoint meeting it, found by evaluating every `bar_every`-th
+    # checkpoint and refining; it changes no training, so a finished run is evaluated again for a new one
+    bar: Bar | None = None
+    bar_every: int = 1
 
     def label(self, value: str) -> str:
         return f"{self.key}={value}"

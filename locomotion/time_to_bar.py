@@ -12,29 +12,15 @@ import csv
 import math
 import statistics
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from locomotion.bar import Bar
 from locomotion.config import read_config
 from locomotion.evaluate import eval_env, evaluate
 from locomotion.train.checkpoint import checkpoints as run_checkpoints
 from locomotion.train.checkpoint import iteration_of
 from locomotion.train.logger import read_metrics
-
-
-@dataclass(frozen=True)
-class Bar:
-    lin: float  # m/s, most lin-vel error
-    yaw: float  # rad/s, most yaw-rate error
-    falls: float  # most fall rate
-
-    def met(self, m: dict[str, float]) -> bool:
-        return (
-            m["lin_vel_error"] <= self.lin
-            and m["yaw_rate_error"] <= self.yaw
-            and m["fall_rate"] <= self.falls
-        )
 
 
 def add_bar_options(parser: argparse.ArgumentParser) -> None:
@@ -122,19 +108,36 @@ def holds_after_first(rows: list[dict[str, Any]]) -> bool | None:
     return all(r["bar"] for r in rows if r["iteration"] > first["iteration"])
 
 
+def to_bar(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """One run's result from its `eval_curve` rows: the minutes and iteration of the first checkpoint
+    meeting the bar (None: none did) and whether every later evaluated one held it."""
+    first = first_met(rows)
+    return {
+        "minutes_to_bar": first["minutes"] if first else None,
+        "iteration_to_bar": first["iteration"] if first else None,
+        "holds_after": holds_after_first(rows),
+    }
+
+
 def over_seeds(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Median and worst minutes to the bar over one algorithm's seeds; a seed that never met the bar
-    makes the worst "not met" (and the median, when it is half of them or more)."""
-    minutes = sorted(math.inf if r["minutes_to_bar"] is None else r["minutes_to_bar"] for r in rows)
-    median, worst = statistics.median(minutes), minutes[-1]
+    """Median and worst minutes and iterations to the bar over the seeds of one setting (rows of
+    `to_bar`); a seed that never met the bar makes the worst "not met" (and the median, when it is
+    half of them or more)."""
 
     def shown(value: float) -> float | str:
         return "not met" if math.isinf(value) else round(value, 2)
 
+    def median_and_worst(key: str) -> tuple[float | str, float | str]:
+        values = sorted(math.inf if r[key] is None else r[key] for r in rows)
+        return shown(statistics.median(values)), shown(values[-1])
+
+    median_minutes, worst_minutes = median_and_worst("minutes_to_bar")
+    median_iterations, worst_iterations = median_and_worst("iteration_to_bar")
     return {
-        "algo": rows[0]["algo"],
         "seeds": len(rows),
-        "median_minutes_to_bar": shown(median),
-        "worst_minutes_to_bar": shown(worst),
+        "median_minutes_to_bar": median_minutes,
+        "worst_minutes_to_bar": worst_minutes,
+        "median_iterations_to_bar": median_iterations,
+        "worst_iterations_to_bar": worst_iterations,
         "every_seed_holds": all(r["holds_after"] for r in rows),
     }

@@ -12,7 +12,9 @@ import pytest
 
 from locomotion.ablate import run_ablation, write_report
 from locomotion.ablation import DONE, Ablation, check_variants
+from locomotion.bar import Bar
 from locomotion.errors import UserInputError
+from tests.conftest import FAST_PPO, as_cli_settings, run_cli
 
 # per variant and seed: Train/mean_reward at iterations 0..2, Safety/intervention_rate (or none)
 RUNS = {
@@ -116,3 +118,61 @@ def test_only_the_trained_algorithms_table_may_be_set(algo, key, overrides, refu
         message = f"^{re.escape(refused)}: the runs train {algo} \\(--algo\\), which does not read"
         with pytest.raises(UserInputError, match=message):
             check_variants("go1-flat", overrides, key, values, algo)
+
+
+def test_the_report_gives_each_variants_median_and_worst_time_to_the_bar(tmp_path):
+    bar = Bar(0.15, 0.2, 0.02)
+    ablation = Ablation(
+        "go1-flat", "safety.enabled", ("true", "false"), 3, 3, None, tmp_path, "cpu", 8, bar=bar
+    )
+    # per variant and seed: (minutes, iteration) to the bar or None, and whether it held
+    to_bars = {
+        "true": [((1.0, 40), True), ((2.5, 90), False), ((1.5, 60), True)],
+        "false": [((0.8, 30), True), (None, None), ((0.9, 30), True)],
+    }
+    for value, seeds in to_bars.items():
+        for seed, (first, held) in enumerate(seeds):
+            run_dir = ablation.run_dir(value, seed)
+            _write_run(run_dir, [1.0, 2.0, 3.0], None, 0.1)
+            done = json.loads((run_dir / DONE).read_text())
+            minutes, iteration = first or (None, None)
+            done["to_bar"] = {"minutes_to_bar": minutes, "iteration_to_bar": iteration, "holds_after": held}
+            (run_dir / DONE).write_text(json.dumps(done))
+    report = write_report(ablation).read_text()
+    assert "lin-vel error ≤ 0.15 m/s, yaw-rate error ≤ 0.2 rad/s and falls ≤ 2%" in report
+    section = report[report.index("## Time to the bar") : report.index("## Final table")]
+    rows = {
+        line.split(" | ")[0]: line.split(" | ")[1:] for line in section.splitlines() if line.startswith("| `")
+    }
+    assert rows["| `safety.enabled=true`"][:5] == ["1.5", "2.5", "60", "90", "no"]
+    assert rows["| `safety.enabled=true`"][5] == "1.0 (40), held, 2.5 (90), lost, 1.5 (60), held |"
+    assert rows["| `safety.enabled=false`"][:5] == ["0.9", "not met", "30", "not met", "no"]
+
+
+def test_ablate_times_each_run_to_a_bar_and_a_new_bar_evaluates_again_without_training(tmp_path):
+    out = tmp_path / "ablation"
+    quick_eval = ("eval.duration_s=0.3", "eval.warmup_s=0.1", "eval.envs_per_command=1")
+    argv = [
+        "ablate", "go1-flat", "--vary", "algo.ppo.entropy_coef=0.0,0.01", "--iterations", "2",
+        "--num-envs", "4", "--device", "cpu", "--out", out, *FAST_PPO,
+        *as_cli_settings(("algo.ppo.save_interval=1", *quick_eval)),
+    ]  # fmt: skip
+
+    def time_to_bar(bar: str) -> tuple[str, dict[str, list[str]]]:
+        result = run_cli(*argv, "--bar", bar)
+        assert result.returncode == 0, result.stderr
+        lines = (out / "report.md").read_text().splitlines()
+        start = lines.index("## Time to the bar")
+        rows = [line.split(" | ") for line in lines[start:] if line.startswith("| `")]
+        return result.stdout, {row[0].strip("|` "): row[1:] for row in rows[:2]}
+
+    stdout, rows = time_to_bar("10,10,1")  # met by every checkpoint: at iteration 0, and held
+    assert stdout.count("evaluating its checkpoints for the bar") == 2
+    for label in ("algo.ppo.entropy_coef=0.0", "algo.ppo.entropy_coef=0.01"):
+        assert rows[label][2:5] == ["0", "0", "yes"], rows
+    stdout, rows = time_to_bar("0,0,0")  # met by none
+    assert stdout.count("finished earlier, skipped") == 2  # not trained again
+    assert stdout.count("evaluating its checkpoints for the bar") == 2
+    assert rows["algo.ppo.entropy_coef=0.0"][:5] == ["not met"] * 4 + ["no"]
+    stdout, _ = time_to_bar("0,0,0")
+    assert "evaluating its checkpoints" not in stdout  # the same bar: done.json holds it

@@ -2,6 +2,7 @@
 the summary over seeds; its tools' command lines: tools/race_to_bar.py's checks of its arguments and
 tools/metric_series.py's table."""
 
+import re
 import runpy
 import subprocess
 import sys
@@ -9,7 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from locomotion.time_to_bar import evaluated_indices, holds_after_first, over_seeds
+from locomotion.bar import Bar, parse_bar
+from locomotion.errors import UserInputError
+from locomotion.time_to_bar import evaluated_indices, holds_after_first, over_seeds, to_bar
 
 
 def search(count: int, every: int, first_meeting: int | None) -> tuple[list[int], list[int]]:
@@ -105,17 +108,45 @@ def test_a_bar_is_held_only_if_every_later_checkpoint_meets_it():
     assert holds_after_first(rows(False, True, False, True)) is False
     assert holds_after_first(rows(False, False)) is None
     seeds = [
-        {"algo": "ppo", "minutes_to_bar": 0.8, "holds_after": True},
-        {"algo": "ppo", "minutes_to_bar": 1.4, "holds_after": False},
-        {"algo": "ppo", "minutes_to_bar": 1.0, "holds_after": True},
+        {"minutes_to_bar": 0.8, "iteration_to_bar": 40, "holds_after": True},
+        {"minutes_to_bar": 1.4, "iteration_to_bar": 70, "holds_after": False},
+        {"minutes_to_bar": 1.0, "iteration_to_bar": 50, "holds_after": True},
     ]
     assert over_seeds(seeds) == {
-        "algo": "ppo",
         "seeds": 3,
         "median_minutes_to_bar": 1.0,
         "worst_minutes_to_bar": 1.4,
+        "median_iterations_to_bar": 50,
+        "worst_iterations_to_bar": 70,
         "every_seed_holds": False,
     }
-    seeds[1] |= {"minutes_to_bar": None, "holds_after": None}  # one seed never met it
+    seeds[1] |= {"minutes_to_bar": None, "iteration_to_bar": None, "holds_after": None}  # never met it
     assert over_seeds(seeds)["worst_minutes_to_bar"] == "not met"
     assert over_seeds(seeds)["median_minutes_to_bar"] == 1.0
+    assert over_seeds(seeds)["worst_iterations_to_bar"] == "not met"
+
+
+def test_a_runs_time_to_the_bar_is_its_first_checkpoint_meeting_it():
+    rows = [
+        {"iteration": 0, "minutes": 0.1, "bar": False},
+        {"iteration": 10, "minutes": 0.5, "bar": True},
+        {"iteration": 20, "minutes": 0.9, "bar": False},
+    ]
+    assert to_bar(rows) == {"minutes_to_bar": 0.5, "iteration_to_bar": 10, "holds_after": False}
+    assert to_bar(rows[:1]) == {"minutes_to_bar": None, "iteration_to_bar": None, "holds_after": None}
+
+
+@pytest.mark.parametrize(
+    ("text", "named"),
+    [
+        ("0.15,0.2", "--bar expects LIN,YAW,FALLS"),
+        ("0.15,x,0.02", "got '0.15,x,0.02'"),
+        ("0.1,-0.2,0.02", "'0.1,-0.2,0.02'"),
+        ("0.1,0.2,1.5", "falls at most 1"),
+        ("nan,0.2,0.02", "finite"),
+    ],
+)
+def test_a_bar_is_three_finite_non_negative_limits(text, named):
+    assert parse_bar("0.15,0.2,0.02") == Bar(0.15, 0.2, 0.02)
+    with pytest.raises(UserInputError, match=re.escape(named)):
+        parse_bar(text)

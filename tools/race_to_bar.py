@@ -33,9 +33,8 @@ from locomotion.time_to_bar import (
     add_bar_options,
     bar_from,
     eval_curve,
-    first_met,
-    holds_after_first,
     over_seeds,
+    to_bar,
 )
 from locomotion.train.logger import read_metrics
 
@@ -62,15 +61,13 @@ def second_half_median(series: list[tuple[int, float, float]]) -> int | None:
 
 def race_row(run_dir: Path, rows: list[dict[str, Any]]) -> dict[str, Any]:
     metrics = read_metrics(run_dir)
-    first, last = first_met(rows), rows[-1]
+    last = rows[-1]
     run = json.loads((run_dir / "run.json").read_text())
     return {
         "algo": run["algo"],
         "seed": run["seed"],
         "minutes_trained": round(metrics["Perf/steps_per_s"][-1][1] / 60, 2),
-        "minutes_to_bar": first["minutes"] if first else None,
-        "iteration_to_bar": first["iteration"] if first else None,
-        "holds_after": holds_after_first(rows),
+        **to_bar(rows),
         "last_lin_vel_error": round(last["lin_vel_error"], 3),
         "last_yaw_rate_error": round(last["yaw_rate_error"], 3),
         "last_fall_rate": round(last["fall_rate"], 3),
@@ -122,7 +119,7 @@ def main() -> None:
                     raise SystemExit(f"{algo} training failed; see {run_dir / 'train.log'}")
             rows.append(race_row(run_dir, eval_curve(run_dir, bar_from(args), args.every)))
         table += rows
-        summaries.append(over_seeds(rows))
+        summaries.append({"algo": algo, **over_seeds(rows)})
 
     with open(args.out / "race.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(table[0]))

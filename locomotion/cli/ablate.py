@@ -27,7 +27,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=formatter(),
         description="Trains each variant x seed one after another, evaluates each (the terrain matrix "
         "on terrain tasks), and writes report.md with learning curves, terrain level over time, "
-        "heatmaps and a final table. Re-run with the same --out to skip finished runs.",
+        "heatmaps and a final table; with --bar, each variant's minutes and iterations to that bar over "
+        "the seeds. Re-run with the same --out to skip finished runs.",
     )
     p.add_argument("task", help="bundled task name or task .toml path")
     p.add_argument("--vary", required=True, metavar="KEY=V1,V2", help="the config key and its values")
@@ -40,6 +41,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--iterations", type=positive, help=f"training iterations per run (default: {DEFAULT_ITERATIONS})"
     )
     budget.add_argument("--minutes", type=positive_float, help="training time per run")
+    p.add_argument(
+        "--bar",
+        metavar="LIN,YAW,FALLS",
+        help="also find each run's first checkpoint with lin-vel error <= LIN m/s, yaw-rate error <= YAW "
+        "rad/s and falls <= FALLS (e.g. 0.15,0.2,0.02), and whether every later one holds it; the report "
+        "gives the median and worst minutes and iterations to it (checkpoints come every "
+        "algo.<algo>.save_interval iterations: --set it to 10 or 20 to resolve a minute)",
+    )
+    p.add_argument(
+        "--bar-every",
+        type=positive,
+        default=1,
+        help="with --bar, evaluate every K-th checkpoint (and the last), then the ones before the first "
+        "meeting it",
+    )
     p.add_argument("--out", type=Path, help="report folder (default: ablations/<task>/<key>)")
     add_env_options(p, "envs per run (default: 4096 on CUDA, 64 on CPU)")
     add_overrides(p)  # every variant's, before the varied key
@@ -51,6 +67,9 @@ def run(args: argparse.Namespace) -> None:
     from locomotion.config import load_task
 
     key, values = parse_vary(args.vary)
+    from locomotion.bar import parse_bar
+
+    bar = parse_bar(args.bar) if args.bar is not None else None
     check_variants(args.task, tuple(args.overrides), key, values, args.algo)  # before the device's note
     task = load_task(args.task)
     out = args.out or Path("ablations") / task.name / key
@@ -68,6 +87,8 @@ def run(args: argparse.Namespace) -> None:
         num_envs=num_envs,
         overrides=tuple(args.overrides),
         algo=args.algo,
+        bar=bar,
+        bar_every=args.bar_every,
     )
     ablation.check_finished_runs()  # their settings hold the env count: so after the device
     # heavy: once the input is checked (locomotion/cli/__init__.py)
