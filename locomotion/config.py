@@ -266,6 +266,13 @@ class TD3Config(OffPolicyConfig):
     # σ of the target-policy smoothing noise ε; × action_bound
     smoothing_std: Annotated[float, NON_NEGATIVE] = 0.2
     smoothing_clip: Annotated[float, NON_NEGATIVE] = 0.5  # c: ε is clipped to ±c; × action_bound
+    # a C51 critic (Bellemare et al., 2017), as FastTD3's: each Q is a distribution over `num_atoms`
+    # returns spaced evenly on `value_range`, trained by cross-entropy toward its projected target
+    distributional: bool = False
+    num_atoms: Annotated[int, Range(ge=2)] = 101
+    # [v_min, v_max]: returns outside are clipped to it; go1-flat's best return per step, about 0.07,
+    # is worth about 7 at γ = 0.99
+    value_range: Annotated[tuple[float, float], Range(ordered="<")] = (-10.0, 10.0)
 
 
 @dataclass(frozen=True)

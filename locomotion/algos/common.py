@@ -128,23 +128,28 @@ class PlayPolicy(nn.Module):
 
 class Critics(nn.Module):
     """Q_1(s, a) .. Q_J(s, a): J critics (two for clipped double-Q, one for DDPG) on normalized critic
-    observations [B, d] and actions [B, |A|]."""
+    observations [B, d] and actions [B, |A|]. With `atoms` K > 1 each gives the logits [B, K] of a
+    distribution over K returns instead of one value (TD3's `distributional`)."""
 
-    def __init__(self, cfg: OffPolicyConfig, obs_dim: int, num_actions: int, count: int):
+    def __init__(self, cfg: OffPolicyConfig, obs_dim: int, num_actions: int, count: int, atoms: int = 1):
         super().__init__()
         self.normalizer = Normalizer(obs_dim) if cfg.obs_normalization else nn.Identity()
         self.q = nn.ModuleList(
-            mlp(obs_dim + num_actions, cfg.critic_hidden_dims, 1, cfg.activation) for _ in range(count)
+            mlp(obs_dim + num_actions, cfg.critic_hidden_dims, atoms, cfg.activation) for _ in range(count)
         )
+        self.atoms = atoms
+
+    def _head(self, q: nn.Module, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        out = q(torch.cat([self.normalizer(obs), actions], dim=1))
+        return out.squeeze(1) if self.atoms == 1 else out
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Q_1 .. Q_J, [J, B]."""
-        x = torch.cat([self.normalizer(obs), actions], dim=1)
-        return torch.stack([q(x).squeeze(1) for q in self.q])
+        """Q_1 .. Q_J, [J, B] (or their logits, [J, B, K])."""
+        return torch.stack([self._head(q, obs, actions) for q in self.q])
 
     def q1(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Q_1 alone, [B]."""
-        return self.q[0](torch.cat([self.normalizer(obs), actions], dim=1)).squeeze(1)
+        """Q_1 alone, [B] (or its logits, [B, K])."""
+        return self._head(self.q[0], obs, actions)
 
 
 class OffPolicyAlgorithm:
@@ -188,10 +193,12 @@ class OffPolicyAlgorithm:
         critic_group: str,
         device: str,
         num_critics: int = 2,
+        critic_atoms: int = 1,
     ):
         self.cfg, self.critic_group, self.device = cfg, critic_group, device
         self.actor = TanhPolicy(cfg, obs_dims["policy"], num_actions, self.actor_heads).to(device)
-        self.critic = Critics(cfg, obs_dims[critic_group], num_actions, num_critics).to(device)
+        critic = Critics(cfg, obs_dims[critic_group], num_actions, num_critics, critic_atoms)
+        self.critic = critic.to(device)
         self.critic_target = frozen_copy(self.critic)
         self.actor_optimizer = self._adamw(self.actor, cfg.actor_learning_rate)
         self.critic_optimizer = self._adamw(self.critic, cfg.critic_learning_rate)

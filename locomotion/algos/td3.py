@@ -9,6 +9,13 @@ DDPG (`--algo ddpg`) is all three off: y = r + γ(1 − d) Q'(s', π'(s')), as t
 re-tuned DDPG; like TD3 here, it explores as FastTD3 (Seo et al., 2025) does, with Gaussian noise
 whose scale each env draws anew at every reset (not the original's Ornstein-Uhlenbeck noise).
 
+`distributional` makes each critic FastTD3's C51 critic (Bellemare et al., 2017): Q_j(s, a) is a
+distribution p_j over K returns z_1 < .. < z_K spaced evenly on [v_min, v_max], its value Σ_k p_jk z_k.
+The target moves each atom of the target critic's distribution to r + γ(1 − d) z_k, clipped to the
+support, and splits its mass between the two atoms around it (`categorical_projection`); with twin
+critics, per transition the target critic of the lower value gives it (clipped double-Q). Each
+critic is trained by cross-entropy toward that target, the actor by −mean of Q_1's value.
+
 With n-step returns, γ in the equations stands for γⁿ (`Batch.discount`).
 """
 
@@ -41,6 +48,39 @@ def td_target(
     return rewards + discount * bootstrap * next_q.min(0).values
 
 
+def categorical_projection(
+    probs: torch.Tensor,
+    support: torch.Tensor,
+    rewards: torch.Tensor,
+    bootstrap: torch.Tensor,
+    discount: torch.Tensor,
+) -> torch.Tensor:
+    """The target distribution [B, K] on `support` z [K] from the target critic's p [B, K] and r,
+    1 − d and γ [B]: C51's projection of p moved to r + γ(1 − d) z."""
+    num_atoms, v_min, v_max = len(support), support[0], support[-1]
+    # T z_k = clip(r + γ(1 − d) z_k, v_min, v_max), at b_k = (T z_k − v_min) / Δz on the atoms' index
+    moved = (rewards[:, None] + (discount * bootstrap)[:, None] * support).clamp(v_min, v_max)
+    position = (moved - v_min) / (support[1] - support[0])
+    below = position.floor().clamp(0, num_atoms - 1)
+    above_share = position - below  # the mass of atom k going to ⌊b_k⌋ + 1 rather than ⌊b_k⌋
+    above = (below + 1).clamp(max=num_atoms - 1)  # b_k = K − 1 has no atom above, and a share of 0
+    target = torch.zeros_like(probs)
+    target.scatter_add_(1, below.long(), probs * (1 - above_share))
+    return target.scatter_add_(1, above.long(), probs * above_share)
+
+
+def lower_valued(probs: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
+    """Per transition, the one of J distributions p_j [J, B, K] whose value Σ_k p_jk z_k is lowest: [B, K]."""
+    lowest = (probs * support).sum(-1).argmin(0)  # [B]
+    return probs.gather(0, lowest[None, :, None].expand(1, *probs.shape[1:])).squeeze(0)
+
+
+def distributional_critic_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Every critic's cross-entropy toward the target distribution, from logits [J, B, K] and m [B, K]."""
+    # L(φ) = Σ_j mean_b (−Σ_k m_k log p_jk)
+    return -(target * logits.log_softmax(-1)).sum(-1).mean(1).sum()
+
+
 def actor_loss(q1: torch.Tensor) -> torch.Tensor:
     """The deterministic policy gradient's loss, from Q_1(s, π(s)) [B] alone (DDPG's one critic)."""
     # L(θ) = −mean Q_1(s, π_θ(s))
@@ -58,7 +98,12 @@ class TD3(OffPolicyAlgorithm):
         device: str,
     ):
         num_critics = 2 if cfg.twin_critics else 1
-        super().__init__(cfg, obs_dims, num_actions, num_envs, critic_group, device, num_critics)
+        atoms = cfg.num_atoms if cfg.distributional else 1
+        super().__init__(cfg, obs_dims, num_actions, num_envs, critic_group, device, num_critics, atoms)
+        # z [K], the returns of a distributional critic's atoms; None: the critics give one value
+        self.support = (
+            torch.linspace(*cfg.value_range, cfg.num_atoms, device=device) if cfg.distributional else None
+        )
         self.policy_delay = cfg.policy_delay
         self.target_policy_smoothing = cfg.target_policy_smoothing
         self.actor_target = frozen_copy(self.actor)
@@ -77,19 +122,38 @@ class TD3(OffPolicyAlgorithm):
         # a = clip(π(s) + σ_i ε, a_low, a_high),  ε ~ N(0, I)
         return (actions + self.noise_std * torch.randn_like(actions)).clamp(-bound, bound)
 
-    def compute_target(self, batch: Batch) -> torch.Tensor:
+    def target_action(self, batch: Batch) -> torch.Tensor:
+        """ã' [B, |A|], the target actor's action at s' (smoothed, when that is on)."""
         next_actions = self.actor_target(batch.next_obs["policy"])  # π'(s')
-        if self.target_policy_smoothing:
-            # ε ~ N(0, σ²)
-            noise = self.smoothing_std * torch.randn_like(next_actions)
-            next_actions = smoothed_target_action(next_actions, noise, self.smoothing_clip, self.actor.bound)
-        next_q = self.critic_target(batch.next_obs[self.critic_group], next_actions)
+        if not self.target_policy_smoothing:
+            return next_actions
+        noise = self.smoothing_std * torch.randn_like(next_actions)  # ε ~ N(0, σ²)
+        return smoothed_target_action(next_actions, noise, self.smoothing_clip, self.actor.bound)
+
+    def compute_target(self, batch: Batch) -> torch.Tensor:
+        next_q = self.critic_target(batch.next_obs[self.critic_group], self.target_action(batch))
         return td_target(batch.rewards, batch.bootstrap, batch.discount, next_q)
+
+    def compute_critic_loss(self, batch: Batch) -> torch.Tensor:
+        if self.support is None:
+            return super().compute_critic_loss(batch)
+        with torch.no_grad():
+            with self.autocast():
+                logits = self.critic_target(batch.next_obs[self.critic_group], self.target_action(batch))
+            lowest = lower_valued(logits.float().softmax(-1), self.support)
+            target = categorical_projection(
+                lowest, self.support, batch.rewards, batch.bootstrap, batch.discount
+            )
+        with self.autocast():
+            logits = self.critic(batch.obs[self.critic_group], batch.actions)
+        return distributional_critic_loss(logits.float(), target)
 
     def compute_actor_loss(self, batch: Batch) -> torch.Tensor:
         with self.autocast():
-            q1 = self.critic.q1(batch.obs[self.critic_group], self.actor(batch.obs["policy"]))
-        return actor_loss(q1.float())
+            q1 = self.critic.q1(batch.obs[self.critic_group], self.actor(batch.obs["policy"])).float()
+        if self.support is not None:  # Q_1 = Σ_k p_1k z_k
+            q1 = (q1.softmax(-1) * self.support).sum(-1)
+        return actor_loss(q1)
 
     def actor_step(self, batch: Batch) -> dict[str, torch.Tensor]:
         return {"Loss/actor": self.optimize(self.actor_optimizer, self.compute_actor_loss(batch))}

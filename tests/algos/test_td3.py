@@ -11,7 +11,15 @@ from torch import nn
 
 from locomotion.algos import ALGORITHMS
 from locomotion.algos.replay_buffer import Batch
-from locomotion.algos.td3 import TD3, actor_loss, smoothed_target_action, td_target
+from locomotion.algos.td3 import (
+    TD3,
+    actor_loss,
+    categorical_projection,
+    distributional_critic_loss,
+    lower_valued,
+    smoothed_target_action,
+    td_target,
+)
 from locomotion.config import TD3Config, load_task
 from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY, FixedCritics, two_transitions
 
@@ -249,3 +257,74 @@ def test_exploration_adds_gaussian_noise_of_each_envs_scale_within_the_bound():
     torch.testing.assert_close(quartiles, torch.tensor([1.5 - 0.674 * 0.5, 1.5]), atol=0.03, rtol=0)
     quartiles = torch.quantile(actions[:, 1], torch.tensor([0.5, 0.75]))
     torch.testing.assert_close(quartiles, torch.tensor([-1.5, -1.5 + 0.674 * 0.5]), atol=0.03, rtol=0)
+
+
+# --- the distributional (C51) critic ---------------------------------------------------------------
+
+SUPPORT = torch.tensor([0.0, 1.0, 2.0])
+
+
+def test_the_projection_moves_each_atom_and_splits_its_mass_between_its_neighbours():
+    probs = torch.tensor([[0.2, 0.5, 0.3]]).expand(4, 3)
+    rewards = torch.tensor([0.5, 1.25, 1.0, -5.0])
+    bootstrap = torch.tensor([1.0, 0.0, 1.0, 1.0])  # the second ends in a fall
+    discount = torch.tensor([1.0, 1.0, 0.5, 0.5])
+    target = categorical_projection(probs, SUPPORT, rewards, bootstrap, discount)
+    expected = [
+        # r + z = 0.5, 1.5, 2.5 → 2: half of 0.2 to atoms 0 and 1, half of 0.5 to atoms 1 and 2, 0.3 to 2
+        [0.1, 0.35, 0.55],
+        # a fall: every atom moves to r = 1.25, a quarter of the way from atom 1 to atom 2
+        [0.0, 0.75, 0.25],
+        # r + γ z = 1, 1.5, 2: atoms 0 and 2 land on atoms 1 and 2, atom 1 halfway between them
+        [0.0, 0.45, 0.55],
+        # r + γ z = −5, −4.5, −4: all below v_min, clipped to it
+        [1.0, 0.0, 0.0],
+    ]
+    torch.testing.assert_close(target, torch.tensor(expected))
+
+
+def test_of_two_target_distributions_the_lower_valued_gives_the_target():
+    probs = torch.tensor(
+        [
+            [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],  # critic 1: values 0, 2
+            [[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]],  # critic 2: values 1, 1
+        ]
+    )
+    torch.testing.assert_close(lower_valued(probs, SUPPORT), torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+
+
+def test_the_distributional_critic_loss_is_the_cross_entropy_summed_over_critics():
+    target = torch.tensor([[0.0, 1.0, 0.0]])
+    # logits (0, ln 2, 0): p = (1/4, 1/2, 1/4), so −log p_1 = ln 2; uniform logits: ln 3
+    logits = torch.tensor([[[0.0, math.log(2.0), 0.0]], [[5.0, 5.0, 5.0]]])
+    loss = distributional_critic_loss(logits, target)
+    torch.testing.assert_close(loss, torch.tensor(math.log(2.0) + math.log(3.0)))
+
+
+def _c51(**overrides) -> TD3:
+    return _td3(distributional=True, num_atoms=3, value_range=(0.0, 2.0), **overrides)
+
+
+def test_a_distributional_critic_gives_logits_per_atom_and_the_actor_their_value():
+    algo = _c51()
+    batch = two_transitions()
+    assert algo.critic(batch.obs["critic"], batch.actions).shape == (2, 2, 3)
+    torch.testing.assert_close(algo.support, SUPPORT)
+    with torch.no_grad():  # Q_1's logits (0, 0, ln 2): p = (1/4, 1/4, 1/2), value 1/4 + 2/2 = 1.25
+        last = algo.critic.q[0][-1]
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([0.0, 0.0, math.log(2.0)]))
+    torch.testing.assert_close(algo.compute_actor_loss(batch), torch.tensor(-1.25))
+
+
+def test_a_distributional_critic_learns_its_target_and_the_actor_goes_through_q1_only(batch):
+    algo = _c51(policy_delay=1, critic_learning_rate=1e-2)
+    first = algo.compute_critic_loss(batch)
+    for _ in range(50):
+        losses = algo.update(batch)
+    assert losses["Loss/critic"] < first - 0.1 and torch.isfinite(losses["Loss/actor"])
+    algo.critic.zero_grad(set_to_none=True)
+    algo.compute_actor_loss(batch).backward()
+    q1, q2 = algo.critic.q
+    assert all(p.grad is None for p in q2.parameters())
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in q1.parameters())

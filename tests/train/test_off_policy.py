@@ -210,6 +210,20 @@ def test_ddpg_trains_one_critic_and_its_checkpoint_plays(tmp_path):
     assert actions.shape == (2, 12) and actions.abs().max() <= 2.0
 
 
+def test_a_distributional_td3_trains_resumes_and_its_checkpoint_plays(tmp_path):
+    settings = (*small("td3"), "algo.td3.distributional=true", "algo.td3.num_atoms=11")
+    request = train_request(load_task("go1-flat", settings), tmp_path, iterations=1, algo="td3")
+    checkpoint = load_checkpoint(train(request))
+    biases = [
+        v for k, v in checkpoint["critic_state_dict"].items() if k.startswith("q.0.") and k.endswith("bias")
+    ]
+    assert biases[-1].shape == (11,)  # a distribution over 11 atoms, not one value
+    resumed = train(dataclasses.replace(request, iterations=1, resume=True))  # one more
+    assert load_checkpoint(resumed)["updates"] == 2 * UPDATES_PER_ITERATION
+    env = LocomotionEnv(load_task("go1-flat"), 2, device="cpu")
+    assert build_actor(load_checkpoint(resumed), env.obs, env.num_actions)(env.obs).shape == (2, 12)
+
+
 def test_an_unknown_algorithm_is_named(td3_env, tmp_path):
     with pytest.raises(UserInputError, match=r"Unknown algorithm 'dqn'. Valid algorithms are: \['ddpg'"):
         OffPolicyRunner(td3_env, "dqn", tmp_path, None, {})
@@ -236,6 +250,12 @@ def test_bad_values_are_named_when_the_task_is_built():
         load_task("go1-flat", ("algo.sac.gamma=1.5",))
     with pytest.raises(UserInputError, match=r"algo.td3.smoothing_clip must be >= 0, got -0.1"):
         load_task("go1-flat", ("algo.td3.smoothing_clip=-0.1",))
+    with pytest.raises(
+        UserInputError, match=r"algo.td3.value_range must be \[lo, hi\] with lo < hi, got \[1.0, -1.0\]"
+    ):
+        load_task("go1-flat", ("algo.td3.value_range=[1.0, -1.0]",))
+    with pytest.raises(UserInputError, match=r"algo.td3.num_atoms must be >= 2, got 1"):
+        load_task("go1-flat", ("algo.td3.num_atoms=1",))
 
 
 def test_means_weigh_each_value_by_its_samples_and_drop_keys_without_any():
