@@ -27,7 +27,7 @@ class CutOff(BaseException):
     """The machine taken back mid-run: nothing is written."""
 
 
-def test_a_repeated_command_runs_only_what_is_left_and_a_failure_is_recorded(tmp_path, monkeypatch):
+def test_a_repeat_runs_what_is_left_and_what_failed_on_the_same_machine_only(tmp_path, monkeypatch):
     planned = [run.key for run in sitting_tool.plan()]
     # the second run fails; during the third the device call's time runs out
     faults = {planned[1]: SystemExit("train failed (1): out of memory"), planned[2]: CutOff()}
@@ -37,32 +37,44 @@ def test_a_repeated_command_runs_only_what_is_left_and_a_failure_is_recorded(tmp
         calls.append(run.key)
         if run.key in faults:
             raise faults.pop(run.key)
-        return {"env_steps_per_s": 1000}
+        return {"env_steps_per_s": 1000, "collection_steps_per_s": 2000, "seconds_to_iteration_0": 9.0}
 
     monkeypatch.setattr(sitting_tool, "execute", execute)
-    monkeypatch.setattr(sitting_tool, "machine", lambda: {"card": "test"})
+    monkeypatch.setattr(sitting_tool, "machine", lambda: {"card": "H100", "host": "a"})
     args = argparse.Namespace(out=tmp_path / "s.jsonl", baseline=tmp_path, iterations=3, skip=1)
     with pytest.raises(CutOff):
         sitting_tool.sitting(args)
     rows = sitting_tool.read_rows(args.out)
     assert [row["key"] for row in rows] == calls[:2]
     assert "error" not in rows[0] and "out of memory" in rows[1]["error"]
+    assert rows[0]["card"] == "H100" and rows[0]["iterations"] == 3
     calls.clear()
     sitting_tool.sitting(args)
-    assert calls == planned[2:]  # the interrupted run again, and the rest; not the first two
-    assert [row["key"] for row in sitting_tool.read_rows(args.out)] == planned
+    assert calls == planned[1:]  # the failed run and the interrupted one again, and the rest
+    assert [row["key"] for row in sitting_tool.read_rows(args.out)] == planned[:2] + planned[1:]
+    assert f"failed: {planned[1]}" not in sitting_tool.table(sitting_tool.read_rows(args.out))
+    for change, named in ((lambda: {"card": "H200", "host": "a"}, "card 'H100', not 'H200'"),
+                          (lambda: {"card": "H100", "host": "b"}, "host 'a', not 'b'")):  # fmt: skip
+        monkeypatch.setattr(sitting_tool, "machine", change)
+        with pytest.raises(SystemExit, match=named):
+            sitting_tool.sitting(args)
+    monkeypatch.setattr(sitting_tool, "machine", lambda: {"card": "H100", "host": "a"})
+    with pytest.raises(SystemExit, match="iterations 3, not 4"):
+        sitting_tool.sitting(argparse.Namespace(**vars(args) | {"iterations": 4}))
 
 
 def test_the_table_gives_heads_mean_over_the_baselines_mean():
     def row(checkout, rate, task="go1-flat"):
-        return {"checkout": checkout, "task": task, "num_envs": 4096, "env_steps_per_s": rate,
-                "collection_steps_per_s": 2 * rate, "seconds_to_iteration_0": 9.5}  # fmt: skip
+        case = {"key": f"{checkout} {task} {rate}", "checkout": checkout, "task": task, "num_envs": 4096}
+        return case | {
+            "env_steps_per_s": rate,
+            "collection_steps_per_s": 2 * rate,
+            "seconds_to_iteration_0": 9.5,
+        }
 
     rows = [row("baseline", 100_000), row("head", 300_000), row("head", 330_000), row("baseline", 120_000)]
-    rows += [
-        row("head", 50_000, task="g1-flat"),
-        {"robot": "go1", "num_envs": 4096, "env_steps_per_s": 9 * 10**5},
-    ]
+    rows.append(row("head", 50_000, task="g1-flat"))
+    rows.append({"key": "bench go1 4096", "robot": "go1", "num_envs": 4096, "env_steps_per_s": 900_000})
     rows.append({"key": "baseline g1-flat 4096 0 ", "checkout": "baseline", "task": "g1-flat", "error": "x"})
     text = sitting_tool.table(rows)
     go1 = next(line for line in text.splitlines() if line.startswith("| go1-flat"))

@@ -10,8 +10,9 @@ twice in the order baseline, HEAD, HEAD, baseline, so that a machine growing slo
 sitting shows up rather than biasing the ratio. `locomotion bench` then gives the physics-only rate
 that collection is compared with. Each finished run is appended to --out as one JSON line at once
 and is not run again when the command is repeated with the same --out, so a sitting cut short (a
-device call's time limit) goes on where it stopped. A failed run is recorded with its error and the
-sitting goes on.
+device call's time limit) goes on where it stopped; a repeat on another card or host, or with other
+--iterations or --skip, is refused. A failed run is recorded with its error, the sitting goes on,
+and a repeat tries it again.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import argparse
 import dataclasses
 import datetime
 import json
+import platform
 import re
 import statistics
 import subprocess
@@ -30,6 +32,8 @@ TOOLS = Path(__file__).resolve().parent
 sys.path.insert(0, str(TOOLS))
 
 from bench_train import ROOT, bench  # noqa: E402
+
+from locomotion.cli.common import positive  # noqa: E402
 
 # go1-rough at HEAD on the baseline's 0.1 m heightfield, whose gaps cannot be 0.1 m wide
 ROUGH_AT_BASELINE_RESOLUTION = (
@@ -78,16 +82,16 @@ def plan() -> list[Run | PhysicsRun]:
 
 
 def machine() -> dict:
-    """The card, the host's CPU and the time, for BENCHMARKS' record of each figure."""
-    import torch
-
+    """The card and the host, for BENCHMARKS' record of each figure; read without CUDA, so that this
+    process holds no context on the card while the runs are timed."""
+    try:
+        smi = ["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"]
+        card = subprocess.run(smi, capture_output=True, text=True, check=True).stdout.splitlines()[0]
+    except (OSError, subprocess.CalledProcessError, IndexError):
+        card = "no CUDA device"
     cpuinfo = Path("/proc/cpuinfo")
     cpu = re.search(r"model name\s*:\s*(.*)", cpuinfo.read_text()) if cpuinfo.exists() else None
-    return {
-        "card": torch.cuda.get_device_name() if torch.cuda.is_available() else "no CUDA device",
-        "host_cpu": cpu.group(1) if cpu else "unknown",
-        "utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
-    }
+    return {"card": card, "host": platform.node(), "host_cpu": cpu.group(1) if cpu else "unknown"}
 
 
 def physics_rate(run: PhysicsRun) -> dict:
@@ -116,17 +120,28 @@ def read_rows(out: Path) -> list[dict]:
 
 
 def sitting(args: argparse.Namespace) -> None:
-    done = {row["key"] for row in read_rows(args.out)}
+    """Run what `plan()` holds and --out does not (a failed run again), on the machine and with the
+    settings of the rows already there."""
+    rows = read_rows(args.out)
+    here = machine() | {"iterations": args.iterations, "skip": args.skip}
+    for name, value in here.items():
+        other = next((row.get(name) for row in rows if row.get(name) != value), value)
+        if other != value:
+            sys.exit(
+                f"{args.out} holds runs with {name} {other!r}, not {value!r}: a ratio is of one machine "
+                "and one setting; give another --out"
+            )
+    done = {row["key"] for row in rows if "error" not in row}
     for run in plan():
         if run.key in done:
             continue
         print(f"running {run.key}", flush=True)
         try:
             result = execute(run, args.baseline, args.iterations, args.skip)
-        # bench_train exits on a failed run, locomotion bench's failure raises
-        except (SystemExit, subprocess.CalledProcessError, RuntimeError) as error:
+        except (Exception, SystemExit) as error:  # bench_train exits on a failed run
             result = {"error": str(getattr(error, "stderr", None) or error)[-2000:]}
-        row = {"key": run.key, **dataclasses.asdict(run), **machine(), **result}
+        utc = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M")
+        row = {"key": run.key, **dataclasses.asdict(run), **here, "utc": utc, **result}
         with args.out.open("a") as out:
             out.write(json.dumps(row) + "\n")
 
@@ -162,7 +177,8 @@ def table(rows: list[dict]) -> str:
         if "robot" in row and "error" not in row:
             lines.append(f"\n`locomotion bench --robot {row['robot']} --num-envs {row['num_envs']}`: "
                          f"{row['env_steps_per_s']:,} env steps/s")  # fmt: skip
-    failed = [row["key"] for row in rows if "error" in row]
+    succeeded = {row["key"] for row in rows if "error" not in row}
+    failed = dict.fromkeys(row["key"] for row in rows if "error" in row and row["key"] not in succeeded)
     return "\n".join(lines + [f"\nfailed: {key}" for key in failed])
 
 
@@ -172,8 +188,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="JSON lines: read to resume, appended to")
     parser.add_argument("--baseline", type=Path, help="the baseline's checkout (a git worktree)")
     parser.add_argument("--table", action="store_true", help="print the table of --out and run nothing")
-    parser.add_argument("--iterations", type=int, default=25)
-    parser.add_argument("--skip", type=int, default=8, help="iterations left out of the medians")
+    parser.add_argument("--iterations", type=positive, default=25)
+    parser.add_argument(
+        "--skip", type=positive, default=8, help="iterations left out of the medians (warm-up)"
+    )
     args = parser.parse_args()
     if args.table:
         print(table(read_rows(args.out)))
