@@ -18,11 +18,13 @@ import dataclasses
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from locomotion.ablation import DONE, Ablation
 from locomotion.bar import Bar
+from locomotion.errors import UserInputError
 from locomotion.evaluate import eval_env, evaluate, save_terrain_matrix, terrain_matrix
 from locomotion.figures import save_curves, save_heatmaps
 from locomotion.time_to_bar import eval_curve, over_seeds, to_bar
@@ -53,13 +55,24 @@ def run_ablation(ablation: Ablation) -> Path:
 def _time_to_bar(ablation: Ablation, bar: Bar, run_dir: Path) -> None:
     """Put the run's time to `bar` (`time_to_bar.to_bar`) in its done.json, unless it is there."""
     done = json.loads((run_dir / DONE).read_text())
-    wanted = {"bar": dataclasses.asdict(bar), "every": ablation.bar_every}
-    if {key: done.get("to_bar", {}).get(key) for key in wanted} == wanted:
+    if _recorded_time_to_bar(ablation, bar, done) is not None:
         return
     print(f"[ablate] {run_dir}: evaluating its checkpoints for the bar")
     rows = eval_curve(run_dir, bar, ablation.bar_every, ablation.device)
-    done["to_bar"] = wanted | to_bar(rows)
+    done["to_bar"] = _bar_searched(ablation, bar) | to_bar(rows)
     (run_dir / DONE).write_text(json.dumps(done, indent=2) + "\n")
+
+
+def _bar_searched(ablation: Ablation, bar: Bar) -> dict[str, Any]:
+    """What done.json records of the search its `to_bar` came from: the bar and `bar_every`."""
+    return {"bar": dataclasses.asdict(bar), "every": ablation.bar_every}
+
+
+def _recorded_time_to_bar(ablation: Ablation, bar: Bar, done: dict[str, Any]) -> dict[str, Any] | None:
+    """A run's `to_bar` from its done.json if it was found for this bar and `bar_every`, else None."""
+    recorded = done.get("to_bar", {})
+    searched = _bar_searched(ablation, bar)
+    return recorded if all(recorded.get(key) == value for key, value in searched.items()) else None
 
 
 def _train_and_evaluate(ablation: Ablation, value: str, seed: int, run_dir: Path) -> None:
@@ -191,7 +204,6 @@ def write_report(ablation: Ablation) -> Path:
 def _bar_section(ablation: Ablation, bar: Bar, done: dict[str, list[dict]]) -> list[str]:
     """Per variant: the median and worst minutes and iterations to the bar over the seeds, whether
     every seed held it at every later evaluated checkpoint, and each seed's own."""
-    interval = getattr(ablation.task(ablation.values[0]).algo, ablation.algo).save_interval
     evaluated = (
         "every one"
         if ablation.bar_every == 1
@@ -200,30 +212,38 @@ def _bar_section(ablation: Ablation, bar: Bar, done: dict[str, list[dict]]) -> l
     lines = [
         "## Time to the bar",
         "",
-        f"The bar: lin-vel error ≤ {bar.lin} m/s, yaw-rate error ≤ {bar.yaw} rad/s and falls ≤ "
-        f"{bar.falls:.0%} in `locomotion eval`. Of each run's checkpoints (every {interval} iterations) "
-        f"{evaluated} was evaluated; held: every later evaluated checkpoint met it too. Minutes are "
-        "training time (metrics.csv's `wall_time_s`).",
+        f"The bar: lin-vel error ≤ {bar.lin:g} m/s, yaw-rate error ≤ {bar.yaw:g} rad/s and fall rate ≤ "
+        f"{bar.falls:g} in `locomotion eval`. Of each run's checkpoints {evaluated} was evaluated. Held: "
+        "every later evaluated checkpoint met it too (no: a seed lost it again, or never met it). "
+        "Minutes are training time (metrics.csv's `wall_time_s`).",
         "",
-        "| variant | median minutes | worst minutes | median iterations | worst iterations "
-        "| every seed held it | per seed: minutes (iteration), held |",
-        "| --- | ---: | ---: | ---: | ---: | --- | --- |",
+        "| variant | checkpoint every | median minutes | worst minutes | median iterations "
+        "| worst iterations | every seed held it | per seed: minutes (iteration), held |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | --- | --- |",
     ]
     for value, runs in done.items():
-        seeds = [d["to_bar"] for d in runs]
-        summary = over_seeds(seeds)
+        found = []
+        for seed, d in enumerate(runs):  # `run_ablation` timed every run to the bar before the report
+            recorded = _recorded_time_to_bar(ablation, bar, d)
+            if recorded is None:
+                where = ablation.run_dir(value, seed)
+                raise UserInputError(f"{where} holds no time to this bar: run the same ablate command again")
+            found.append(recorded)
+        summary = over_seeds(found)
         per_seed = ", ".join(
             "not met" if r["minutes_to_bar"] is None
             else f"{r['minutes_to_bar']} ({r['iteration_to_bar']}), {'held' if r['holds_after'] else 'lost'}"
-            for r in seeds
+            for r in found
         )  # fmt: skip
-        cells = [
+        interval = getattr(ablation.task(value).algo, ablation.algo).save_interval
+        times = [
             summary[f"{which}_{unit}_to_bar"]
             for unit in ("minutes", "iterations")
             for which in ("median", "worst")
         ]
         held = "yes" if summary["every_seed_holds"] else "no"
-        lines.append(f"| `{ablation.label(value)}` | {' | '.join(map(str, cells))} | {held} | {per_seed} |")
+        cells = [f"`{ablation.label(value)}`", interval, *times, held, per_seed]
+        lines.append(f"| {' | '.join(map(str, cells))} |")
     return [*lines, ""]
 
 

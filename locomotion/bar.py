@@ -32,6 +32,7 @@ def parse_bar(text: str) -> Bar:
         raise UserInputError(
             f"--bar expects LIN,YAW,FALLS (m/s, rad/s, fraction), e.g. 0.15,0.2,0.02; got {text!r}"
         ) from None
-    if not all(math.isfinite(x) and x >= 0 for x in (lin, yaw, falls)) or falls > 1:
-        raise UserInputError(f"--bar {text!r}: its limits must be finite and >= 0, falls at most 1")
+    for name, value, most in (("LIN", lin, math.inf), ("YAW", yaw, math.inf), ("FALLS", falls, 1.0)):
+        if not 0 <= value <= most:  # NaN fails too
+            raise UserInputError(f"--bar {text}: {name} {value:g} must be in [0, {most:g}]")
     return Bar(lin, yaw, falls)

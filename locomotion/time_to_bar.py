@@ -17,6 +17,7 @@ from typing import Any
 
 from locomotion.bar import Bar
 from locomotion.config import read_config
+from locomotion.errors import UserInputError
 from locomotion.evaluate import eval_env, evaluate
 from locomotion.train.checkpoint import checkpoints as run_checkpoints
 from locomotion.train.checkpoint import iteration_of
@@ -47,11 +48,16 @@ def minutes_by_iteration(run_dir: Path) -> dict[int, float]:
     return {it: wall / 60 for it, wall, _ in read_metrics(run_dir)["Perf/steps_per_s"]}
 
 
+def every_kth(count: int, every: int) -> list[int]:
+    """Every `every`-th of `count` checkpoint indices, and the last."""
+    return sorted({*range(0, count, every), count - 1})
+
+
 def evaluated_indices(count: int, every: int, meets: Callable[[int], bool]) -> list[int]:
     """The checkpoint indices to evaluate, asking `meets(index)` once per index: every `every`-th
     and the last; then the ones skipped just before the first that met the bar, in order, until one
     meets it. So the first index meeting the bar is exact (after the last evaluated one missing it)."""
-    coarse = sorted(set(range(0, count, every)) | {count - 1})
+    coarse = every_kth(count, every)
     met = {index: meets(index) for index in coarse}
     first = next((index for index in coarse if met[index]), None)
     if first is not None and first > 0:
@@ -66,6 +72,8 @@ def eval_curve(run_dir: Path, bar: Bar, every: int = 1, device: str | None = Non
     """One row per checkpoint of `evaluated_indices`, printed as it comes and written to
     RUN_DIR/eval_curve.csv in iteration order."""
     checkpoints = sorted((iteration_of(p), p) for p in run_checkpoints(run_dir))
+    if not checkpoints:
+        raise UserInputError(f"{run_dir} holds no checkpoint (model_*.pt) to evaluate")
     minutes = minutes_by_iteration(run_dir)
     env = eval_env(read_config(run_dir / "config.json"), None, device)
     rows: dict[int, dict[str, Any]] = {}

@@ -4,6 +4,7 @@ finished run of other settings is refused, not reused."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from pathlib import Path
@@ -127,8 +128,8 @@ def test_the_report_gives_each_variants_median_and_worst_time_to_the_bar(tmp_pat
     )
     # per variant and seed: (minutes, iteration) to the bar or None, and whether it held
     to_bars = {
-        "true": [((1.0, 40), True), ((2.5, 90), False), ((1.5, 60), True)],
-        "false": [((0.8, 30), True), (None, None), ((0.9, 30), True)],
+        "true": [((1.0, 40), True), ((2.5, 90), True), ((1.5, 60), True)],
+        "false": [((0.8, 30), True), (None, None), ((0.9, 30), False)],
     }
     for value, seeds in to_bars.items():
         for seed, (first, held) in enumerate(seeds):
@@ -136,17 +137,25 @@ def test_the_report_gives_each_variants_median_and_worst_time_to_the_bar(tmp_pat
             _write_run(run_dir, [1.0, 2.0, 3.0], None, 0.1)
             done = json.loads((run_dir / DONE).read_text())
             minutes, iteration = first or (None, None)
-            done["to_bar"] = {"minutes_to_bar": minutes, "iteration_to_bar": iteration, "holds_after": held}
+            searched = {"bar": {"lin": 0.15, "yaw": 0.2, "falls": 0.02}, "every": 1}
+            found = {"minutes_to_bar": minutes, "iteration_to_bar": iteration, "holds_after": held}
+            done["to_bar"] = searched | found
             (run_dir / DONE).write_text(json.dumps(done))
     report = write_report(ablation).read_text()
-    assert "lin-vel error ≤ 0.15 m/s, yaw-rate error ≤ 0.2 rad/s and falls ≤ 2%" in report
+    assert "lin-vel error ≤ 0.15 m/s, yaw-rate error ≤ 0.2 rad/s and fall rate ≤ 0.02" in report
     section = report[report.index("## Time to the bar") : report.index("## Final table")]
     rows = {
         line.split(" | ")[0]: line.split(" | ")[1:] for line in section.splitlines() if line.startswith("| `")
     }
-    assert rows["| `safety.enabled=true`"][:5] == ["1.5", "2.5", "60", "90", "no"]
-    assert rows["| `safety.enabled=true`"][5] == "1.0 (40), held, 2.5 (90), lost, 1.5 (60), held |"
-    assert rows["| `safety.enabled=false`"][:5] == ["0.9", "not met", "30", "not met", "no"]
+    # checkpoint interval, median and worst minutes, median and worst iterations, every seed held
+    assert rows["| `safety.enabled=true`"][:6] == ["50", "1.5", "2.5", "60", "90", "yes"]
+    assert rows["| `safety.enabled=true`"][6] == "1.0 (40), held, 2.5 (90), held, 1.5 (60), held |"
+    assert rows["| `safety.enabled=false`"][:6] == ["50", "0.9", "not met", "30", "not met", "no"]
+    assert rows["| `safety.enabled=false`"][6] == "0.8 (30), held, not met, 0.9 (30), lost |"
+
+    stricter = dataclasses.replace(ablation, bar=Bar(0.1, 0.2, 0.02))  # its runs were timed to another
+    with pytest.raises(UserInputError, match=r"safety.enabled=true/seed_0 holds no time to this bar"):
+        write_report(stricter)
 
 
 def test_ablate_times_each_run_to_a_bar_and_a_new_bar_evaluates_again_without_training(tmp_path):
@@ -169,10 +178,10 @@ def test_ablate_times_each_run_to_a_bar_and_a_new_bar_evaluates_again_without_tr
     stdout, rows = time_to_bar("10,10,1")  # met by every checkpoint: at iteration 0, and held
     assert stdout.count("evaluating its checkpoints for the bar") == 2
     for label in ("algo.ppo.entropy_coef=0.0", "algo.ppo.entropy_coef=0.01"):
-        assert rows[label][2:5] == ["0", "0", "yes"], rows
+        assert rows[label][0] == "1" and rows[label][3:6] == ["0", "0", "yes"], rows  # at iteration 0
     stdout, rows = time_to_bar("0,0,0")  # met by none
     assert stdout.count("finished earlier, skipped") == 2  # not trained again
     assert stdout.count("evaluating its checkpoints for the bar") == 2
-    assert rows["algo.ppo.entropy_coef=0.0"][:5] == ["not met"] * 4 + ["no"]
+    assert rows["algo.ppo.entropy_coef=0.0"][1:6] == ["not met"] * 4 + ["no"]
     stdout, _ = time_to_bar("0,0,0")
     assert "evaluating its checkpoints" not in stdout  # the same bar: done.json holds it

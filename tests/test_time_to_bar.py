@@ -12,7 +12,7 @@ import pytest
 
 from locomotion.bar import Bar, parse_bar
 from locomotion.errors import UserInputError
-from locomotion.time_to_bar import evaluated_indices, holds_after_first, over_seeds, to_bar
+from locomotion.time_to_bar import evaluated_indices, every_kth, holds_after_first, over_seeds, to_bar
 
 
 def search(count: int, every: int, first_meeting: int | None) -> tuple[list[int], list[int]]:
@@ -127,13 +127,15 @@ def test_a_bar_is_held_only_if_every_later_checkpoint_meets_it():
 
 
 def test_a_runs_time_to_the_bar_is_its_first_checkpoint_meeting_it():
-    rows = [
-        {"iteration": 0, "minutes": 0.1, "bar": False},
-        {"iteration": 10, "minutes": 0.5, "bar": True},
-        {"iteration": 20, "minutes": 0.9, "bar": False},
-    ]
-    assert to_bar(rows) == {"minutes_to_bar": 0.5, "iteration_to_bar": 10, "holds_after": False}
+    bars = (False, True, False, True)
+    rows = [{"iteration": 10 * i, "minutes": 0.4 * i, "bar": bar} for i, bar in enumerate(bars)]
+    # the first meeting it, not the last; lost at iteration 20
+    assert to_bar(rows) == {"minutes_to_bar": 0.4, "iteration_to_bar": 10, "holds_after": False}
     assert to_bar(rows[:1]) == {"minutes_to_bar": None, "iteration_to_bar": None, "holds_after": None}
+
+
+def test_a_bar_is_lin_yaw_and_falls():
+    assert parse_bar("0.15,0.2,0.02") == Bar(0.15, 0.2, 0.02)
 
 
 @pytest.mark.parametrize(
@@ -141,12 +143,17 @@ def test_a_runs_time_to_the_bar_is_its_first_checkpoint_meeting_it():
     [
         ("0.15,0.2", "--bar expects LIN,YAW,FALLS"),
         ("0.15,x,0.02", "got '0.15,x,0.02'"),
-        ("0.1,-0.2,0.02", "'0.1,-0.2,0.02'"),
-        ("0.1,0.2,1.5", "falls at most 1"),
-        ("nan,0.2,0.02", "finite"),
+        ("0.1,-0.2,0.02", "--bar 0.1,-0.2,0.02: YAW -0.2 must be in [0, inf]"),
+        ("0.1,0.2,1.5", "FALLS 1.5 must be in [0, 1]"),
+        ("nan,0.2,0.02", "LIN nan must be"),
     ],
 )
-def test_a_bar_is_three_finite_non_negative_limits(text, named):
-    assert parse_bar("0.15,0.2,0.02") == Bar(0.15, 0.2, 0.02)
+def test_a_bad_bar_is_one_line_naming_the_bad_limit(text, named):
     with pytest.raises(UserInputError, match=re.escape(named)):
         parse_bar(text)
+
+
+def test_every_kth_checkpoint_and_the_last():
+    assert every_kth(5, 2) == [0, 2, 4]
+    assert every_kth(5, 3) == [0, 3, 4]
+    assert every_kth(1, 4) == [0]

@@ -18,10 +18,11 @@ import statistics
 import sys
 from typing import Any
 
+from locomotion.cli.common import positive
 from locomotion.config import check_terrain_grid, read_config
 from locomotion.errors import UserInputError
 from locomotion.evaluate import terrain_matrix
-from locomotion.time_to_bar import minutes_by_iteration, run_dir_arg
+from locomotion.time_to_bar import every_kth, minutes_by_iteration, run_dir_arg
 from locomotion.train.checkpoint import checkpoints, iteration_of
 from locomotion.train.logger import read_metrics
 
@@ -41,21 +42,16 @@ def curve_row(iteration: int, minutes: float, logged: dict[str, float], matrix: 
     }
 
 
-def evaluated(count: int, every: int) -> list[int]:
-    """Every `every`-th of `count` checkpoints, and the last."""
-    return sorted({*range(0, count, every), count - 1})
-
-
 def main() -> None:
     formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=formatter)
     parser.add_argument("run_dir", type=run_dir_arg)
-    parser.add_argument("--every", type=int, default=1, help="evaluate every K-th checkpoint (and the last)")
-    parser.add_argument("--envs-per-cell", type=int, help="robots per cell (default: the task's)")
+    parser.add_argument(
+        "--every", type=positive, default=1, help="evaluate every K-th checkpoint (and the last)"
+    )
+    parser.add_argument("--envs-per-cell", type=positive, help="robots per cell (default: the task's)")
     parser.add_argument("--device", default=None)
     args = parser.parse_args()
-    if args.every < 1:
-        parser.error(f"--every {args.every}: must be at least 1")
     task = read_config(args.run_dir / "config.json")
     try:
         check_terrain_grid(task)
@@ -68,7 +64,7 @@ def main() -> None:
     metrics = read_metrics(args.run_dir)
     logged = {name: {it: value for it, _, value in metrics.get(tag, [])} for name, tag in LOGGED.items()}
     rows = []
-    for index in evaluated(len(found), args.every):
+    for index in every_kth(len(found), args.every):
         iteration, path = found[index]
         matrix = terrain_matrix(task, path, args.envs_per_cell, args.device)
         at_iteration = {name: series.get(iteration, math.nan) for name, series in logged.items()}

@@ -16,6 +16,7 @@ from locomotion.cli.common import (
     positive,
     positive_float,
 )
+from locomotion.errors import UserInputError
 
 DEFAULT_ITERATIONS = 500
 
@@ -64,11 +65,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> None:
     from locomotion.ablation import Ablation, check_variants, parse_vary
+    from locomotion.bar import parse_bar
     from locomotion.config import load_task
 
     key, values = parse_vary(args.vary)
-    from locomotion.bar import parse_bar
-
+    if args.bar is None and args.bar_every != 1:
+        raise UserInputError(f"--bar-every {args.bar_every} is for --bar, which was not given")
     bar = parse_bar(args.bar) if args.bar is not None else None
     check_variants(args.task, tuple(args.overrides), key, values, args.algo)  # before the device's note
     task = load_task(args.task)

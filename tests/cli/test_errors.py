@@ -130,7 +130,16 @@ _BAD_INPUT = [
     (["ablate", "go1-flat", "--vary", f"{_BAD_TERM}=0.5,abc"], f"{_BAD_TERM}: expected a number", _HEAVY),
     (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--out", "a_file"], _NOT_A_FOLDER, _HEAVY),
     (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--bar", "0.15,0.2"], "got '0.15,0.2'", _HEAVY),
-    (["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--bar", "0.1,0.2,2"], "falls at most 1", _HEAVY),
+    (
+        ["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--bar-every", "3"],
+        "--bar-every 3 is for --bar",
+        _HEAVY,
+    ),
+    (
+        ["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--bar", "0.1,0.2,2"],
+        "FALLS 2 must be in [0, 1]",
+        _HEAVY,
+    ),
     (
         ["ablate", "go1-flat", "--vary", "algo.td3.twin_critics=true,false"],
         "algo.td3.twin_critics: the runs train ppo (--algo), which does not read algo.td3",

@@ -204,9 +204,6 @@ def test_a_matrix_curve_row_means_the_cells_overall_and_per_type():
         "success_stairs_up": 0.75,
         "success_wave": 0.25,
     }
-    assert matrix_curve.evaluated(5, 2) == [0, 2, 4]
-    assert matrix_curve.evaluated(5, 3) == [0, 3, 4]  # and the last
-    assert matrix_curve.evaluated(1, 4) == [0]
 
 
 def test_matrix_curve_evaluates_each_checkpoint_of_a_run(tiny_run):
