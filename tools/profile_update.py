@@ -27,6 +27,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from torch.profiler import ProfilerActivity, profile
 
+from locomotion.cli.common import add_overrides
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.train.vecenv import RslRlVecEnv
@@ -69,14 +70,7 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=5, help="timed iterations, after 3 of warm-up")
     parser.add_argument("--rows", type=int, default=40, help="rows of each profiler table")
     parser.add_argument("--graph", action="store_true", help="replay the mini-batch steps from a CUDA graph")
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a task setting, as train's",
-    )
+    add_overrides(parser)  # --set, as train's
     args = parser.parse_args()
     if not torch.cuda.is_available():
         parser.error("this profiles the GPU: no CUDA device is available")
