@@ -61,7 +61,7 @@ def categorical_projection(
     # T z_k = clip(r + γ(1 − d) z_k, v_min, v_max), at b_k = (T z_k − v_min) / Δz on the atoms' index
     moved = (rewards[:, None] + (discount * bootstrap)[:, None] * support).clamp(v_min, v_max)
     position = (moved - v_min) / (support[1] - support[0])
-    below = position.floor().clamp(0, num_atoms - 1)
+    below = position.floor()  # in 0 .. K − 1, T z_k being clipped
     above_share = position - below  # the mass of atom k going to ⌊b_k⌋ + 1 rather than ⌊b_k⌋
     above = (below + 1).clamp(max=num_atoms - 1)  # b_k = K − 1 has no atom above, and a share of 0
     target = torch.zeros_like(probs)

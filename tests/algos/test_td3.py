@@ -261,24 +261,27 @@ def test_exploration_adds_gaussian_noise_of_each_envs_scale_within_the_bound():
 
 # --- the distributional (C51) critic ---------------------------------------------------------------
 
-SUPPORT = torch.tensor([0.0, 1.0, 2.0])
+SUPPORT = torch.tensor([-2.0, 0.0, 2.0])  # v_min −2, Δz 2
 
 
 def test_the_projection_moves_each_atom_and_splits_its_mass_between_its_neighbours():
-    probs = torch.tensor([[0.2, 0.5, 0.3]]).expand(4, 3)
-    rewards = torch.tensor([0.5, 1.25, 1.0, -5.0])
-    bootstrap = torch.tensor([1.0, 0.0, 1.0, 1.0])  # the second ends in a fall
-    discount = torch.tensor([1.0, 1.0, 0.5, 0.5])
+    probs = torch.tensor([[0.2, 0.5, 0.3]]).expand(5, 3)
+    rewards = torch.tensor([1.0, 0.5, 1.0, -5.0, 5.0])
+    bootstrap = torch.tensor([1.0, 0.0, 1.0, 1.0, 1.0])  # the second ends in a fall
+    discount = torch.tensor([1.0, 1.0, 0.5, 0.5, 1.0])
     target = categorical_projection(probs, SUPPORT, rewards, bootstrap, discount)
     expected = [
-        # r + z = 0.5, 1.5, 2.5 → 2: half of 0.2 to atoms 0 and 1, half of 0.5 to atoms 1 and 2, 0.3 to 2
+        # r + z = −1, 1, 3 → 2, at b = (T z + 2) / 2 = 0.5, 1.5, 2: half of 0.2 to atoms 0 and 1, half
+        # of 0.5 to atoms 1 and 2, 0.3 to atom 2
         [0.1, 0.35, 0.55],
-        # a fall: every atom moves to r = 1.25, a quarter of the way from atom 1 to atom 2
+        # a fall: every atom moves to r = 0.5, b = 1.25, a quarter of the way from atom 1 to atom 2
         [0.0, 0.75, 0.25],
-        # r + γ z = 1, 1.5, 2: atoms 0 and 2 land on atoms 1 and 2, atom 1 halfway between them
+        # r + γ z = 0, 1, 2: atoms 0 and 2 land on atoms 1 and 2, atom 1 halfway between them
         [0.0, 0.45, 0.55],
-        # r + γ z = −5, −4.5, −4: all below v_min, clipped to it
+        # r + γ z = −6, −5, −4: all below v_min, clipped to it
         [1.0, 0.0, 0.0],
+        # r + z = 3, 5, 7: all above v_max, clipped to it
+        [0.0, 0.0, 1.0],
     ]
     torch.testing.assert_close(target, torch.tensor(expected))
 
@@ -286,8 +289,8 @@ def test_the_projection_moves_each_atom_and_splits_its_mass_between_its_neighbou
 def test_of_two_target_distributions_the_lower_valued_gives_the_target():
     probs = torch.tensor(
         [
-            [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],  # critic 1: values 0, 2
-            [[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]],  # critic 2: values 1, 1
+            [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],  # critic 1: values −2, 2
+            [[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]],  # critic 2: values 0, 0
         ]
     )
     torch.testing.assert_close(lower_valued(probs, SUPPORT), torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
@@ -302,7 +305,7 @@ def test_the_distributional_critic_loss_is_the_cross_entropy_summed_over_critics
 
 
 def _c51(**overrides) -> TD3:
-    return _td3(distributional=True, num_atoms=3, value_range=(0.0, 2.0), **overrides)
+    return _td3(distributional=True, num_atoms=3, value_range=(-2.0, 2.0), **overrides)
 
 
 def test_a_distributional_critic_gives_logits_per_atom_and_the_actor_their_value():
@@ -310,11 +313,11 @@ def test_a_distributional_critic_gives_logits_per_atom_and_the_actor_their_value
     batch = two_transitions()
     assert algo.critic(batch.obs["critic"], batch.actions).shape == (2, 2, 3)
     torch.testing.assert_close(algo.support, SUPPORT)
-    with torch.no_grad():  # Q_1's logits (0, 0, ln 2): p = (1/4, 1/4, 1/2), value 1/4 + 2/2 = 1.25
+    with torch.no_grad():  # Q_1's logits (0, 0, ln 2): p = (1/4, 1/4, 1/2), value −2/4 + 2/2 = 0.5
         last = algo.critic.q[0][-1]
         last.weight.zero_()
         last.bias.copy_(torch.tensor([0.0, 0.0, math.log(2.0)]))
-    torch.testing.assert_close(algo.compute_actor_loss(batch), torch.tensor(-1.25))
+    torch.testing.assert_close(algo.compute_actor_loss(batch), torch.tensor(-0.5))
 
 
 def test_a_distributional_critic_learns_its_target_and_the_actor_goes_through_q1_only(batch):
