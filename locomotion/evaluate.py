@@ -77,25 +77,48 @@ class TrackingMetrics:
         }
 
 
+class RewardRates:
+    """Each reward term's rate per second, its weight included (as training logs
+    `Episode_Reward/<term>`), over the steps `TrackingMetrics` counts, kept in place on the device.
+    Terms before `only_positive_rewards`' clip of their sum."""
+
+    def __init__(self, env: LocomotionEnv):
+        self.env = env
+        self.sums = torch.zeros_like(env.rewards.last)  # [N, K] Σ over counted steps of w_i f_i dt
+        self.steps = torch.zeros(env.num_envs, device=env.device)
+
+    def add(self, counted: torch.Tensor) -> None:
+        """Add this step's weighted terms for the envs in `counted` [N] bool."""
+        self.sums += self.env.rewards.last * counted[:, None]
+        self.steps += counted
+
+    def summary(self, envs: torch.Tensor) -> dict[str, float]:
+        """{term: Σ w_i f_i dt / (counted steps · dt)} over the envs in `envs` [N] bool (NaN if none)."""
+        seconds = self.steps[envs].sum() * self.env.step_dt
+        rates = (self.sums[envs].sum(dim=0) / seconds).tolist()
+        return dict(zip(self.env.rewards.names, rates, strict=True))
+
+
 def run_policy(
     env: LocomotionEnv,
     checkpoint: Path | str,
     steps: int,
     metrics: TrackingMetrics,
     recorder: Recorder | None = None,
-    gait: GaitMetrics | None = None,
+    measures: tuple[GaitMetrics | RewardRates, ...] = (),
     graph: bool = True,
 ) -> None:
     """Step `env` with the checkpoint's policy (or a `NO_NETWORK` one, by name); each policy step
-    (actions, env step, metrics) is replayed from CUDA graphs on CUDA, unless `graph` is off."""
+    (actions, env step, metrics and `measures` of the steps they count) is replayed from CUDA graphs
+    on CUDA, unless `graph` is off."""
     policy = policy_for(checkpoint, env)
     obs = env.obs.clone()  # the policy's input, written in place every step
 
     def policy_step() -> StepResult:
         result = env.step(policy(obs))
         metrics.add(result)
-        if gait is not None:
-            gait.add(metrics.counted)
+        for measure in measures:
+            measure.add(metrics.counted)
         obs.update_(result.obs)
         return result
 
@@ -114,6 +137,9 @@ class EvalReport:
     seed: int
     overall: dict[str, float]
     per_command: list[dict[str, float]]  # each with vx, vy, wz and the metrics
+    # each reward term's rate per second (`RewardRates`), over all envs and per command as above
+    overall_reward_per_s: dict[str, float]
+    reward_per_s: list[dict[str, float]]
 
 
 def eval_env(task: TaskConfig, num_envs: int | None, device: str | None) -> LocomotionEnv:
@@ -133,15 +159,26 @@ def evaluate(env: LocomotionEnv, checkpoint: Path, graph: bool = True) -> EvalRe
     env.commands.hold(torch.ones(n, dtype=torch.bool, device=env.device), commands[assignment])
     env.reset()
     metrics = TrackingMetrics(env, warmup_steps=round(spec.warmup_s / env.step_dt))
-    gait = GaitMetrics(env)
-    run_policy(env, checkpoint, round(spec.duration_s / env.step_dt), metrics, gait=gait, graph=graph)
+    gait, rewards = GaitMetrics(env), RewardRates(env)
+    steps = round(spec.duration_s / env.step_dt)
+    run_policy(env, checkpoint, steps, metrics, measures=(gait, rewards), graph=graph)
     everyone = torch.ones(n, dtype=torch.bool, device=env.device)
-    per_command = [
-        {"vx": vx, "vy": vy, "wz": wz, **metrics.summary(assignment == k), **gait.summary(assignment == k)}
-        for k, (vx, vy, wz) in enumerate(spec.commands)
+    groups = [
+        ({"vx": vx, "vy": vy, "wz": wz}, assignment == k) for k, (vx, vy, wz) in enumerate(spec.commands)
     ]
+    per_command = [command | metrics.summary(envs) | gait.summary(envs) for command, envs in groups]
+    reward_per_s = [command | rewards.summary(envs) for command, envs in groups]
     overall = metrics.summary() | gait.summary(everyone)
-    return EvalReport(env.cfg.name, str(checkpoint), n, spec.seed, overall, per_command)
+    return EvalReport(
+        env.cfg.name,
+        str(checkpoint),
+        n,
+        spec.seed,
+        overall,
+        per_command,
+        rewards.summary(everyone),
+        reward_per_s,
+    )
 
 
 GAIT_COLUMNS = (  # key, header, decimals
@@ -157,8 +194,8 @@ GAIT_COLUMNS = (  # key, header, decimals
 
 
 def format_report(report: EvalReport) -> str:
-    """The tracking table, as `locomotion sim2sim` prints it too (`deploy.format_table`), then the
-    gait table (see `locomotion.gait`)."""
+    """The tracking table, as `locomotion sim2sim` prints it too (`deploy.format_table`), the gait
+    table (see `locomotion.gait`), then each reward term's rate per second, a row per term."""
     title = f"eval {report.task}  checkpoint {report.checkpoint}  envs {report.num_envs}  seed {report.seed}"
     rows = [(command_label((r["vx"], r["vy"], r["wz"])), r) for r in report.per_command]
     rows.append(("all", report.overall))
@@ -169,7 +206,12 @@ def format_report(report: EvalReport) -> str:
             for key, header, decimals in GAIT_COLUMNS
         ]
         gait.append(f"{label:>24}  " + "  ".join(cells))
-    return format_table(title, rows) + "\n" + "\n".join(gait)
+    labels = [label for label, _ in rows]
+    rewards = [f"{'reward /s':>24}  " + "  ".join(f"{label:>18}" for label in labels)]
+    for term in report.overall_reward_per_s:
+        rates = [r[term] for r in report.reward_per_s] + [report.overall_reward_per_s[term]]
+        rewards.append(f"{term:>24}  " + "  ".join(f"{rate:18.4f}" for rate in rates))
+    return "\n".join([format_table(title, rows), *gait, *rewards])
 
 
 def terrain_matrix(

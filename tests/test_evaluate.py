@@ -12,8 +12,9 @@ import pytest
 import torch
 
 from locomotion.config import eval_num_envs, load_task
+from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
-from locomotion.evaluate import TrackingMetrics, eval_env, json_text, terrain_matrix
+from locomotion.evaluate import RewardRates, TrackingMetrics, eval_env, json_text, terrain_matrix
 
 
 def _env(lin_vel, ang_vel, command):
@@ -69,3 +70,25 @@ def test_the_python_entry_points_check_the_eval_request_too():
         eval_env(task, 8, "cpu")
     assert eval_num_envs(task, 9) == 9  # one env per command is enough
     assert eval_num_envs(task, None) == 9 * 16
+
+
+def test_the_reward_rates_sum_to_the_rewards_of_the_counted_steps():
+    # only_positive_rewards off, so that the step's reward is the sum of its terms
+    env = LocomotionEnv(load_task("go1-flat", ("only_positive_rewards=false",)), 4, device="cpu", seed=0)
+    metrics, rates = TrackingMetrics(env, warmup_steps=2), RewardRates(env)
+    total = torch.zeros(4)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(8):
+        result = env.step(torch.randn(4, env.num_actions, generator=generator))
+        metrics.add(result)
+        rates.add(metrics.counted)
+        total += result.reward * metrics.counted
+    envs = torch.tensor([True, True, False, True])
+    summary = rates.summary(envs)
+    assert list(summary) == env.rewards.names
+    # Σ_i (rate_i · counted seconds) = Σ over the counted steps of r = Σ_i w_i f_i dt
+    seconds = float(metrics.samples[envs].sum()) * env.step_dt
+    assert seconds > 0 and math.isclose(
+        sum(summary.values()) * seconds, float(total[envs].sum()), rel_tol=1e-5
+    )
+    assert summary["track_lin_vel_xy"] > 0 and summary["joint_torques"] < 0  # weights included

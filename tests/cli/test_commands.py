@@ -12,6 +12,7 @@ import torch
 from tensordict import TensorDict
 
 from locomotion.cli import main
+from locomotion.config import load_task
 from locomotion.deploy import read_spec
 from locomotion.policy import build_actor
 from locomotion.rollout import Rollout
@@ -100,6 +101,11 @@ def test_eval_prints_a_table_and_writes_json(trained_run, tmp_path):
         "cost_of_transport",
     }
     assert report["per_command"][1]["vx"] == 1.0
+    # each reward term's rate per second, overall and per command, as the last table prints them
+    terms = list(load_task("go1-flat").rewards)
+    assert list(report["overall_reward_per_s"]) == terms and "reward /s" in result.stdout
+    assert [row["vx"] for row in report["reward_per_s"]] == [row["vx"] for row in report["per_command"]]
+    assert list(report["reward_per_s"][1])[3:] == terms
 
 
 def test_export_onnx_matches_the_torch_policy(trained_run, tmp_path):
