@@ -57,6 +57,9 @@ class SafetyConfig:
     velocity_alpha: Annotated[float, DISCOUNT] = 0.5  # α of the velocity limits
     # t_b, s: the position barrier keeps t_b · (speed toward a limit) of braking distance (3 policy steps)
     braking_time: Annotated[float, NON_NEGATIVE] = 0.06
+    # a joint whose PD settles within a policy step (g1's ankles) coasts only toward the limit it
+    # moves to; false: every joint toward both, as before (schema 2's filter)
+    one_way_coast: bool = True
 
 
 @dataclass(frozen=True)
@@ -426,6 +429,9 @@ def read_config(path: Path, overrides: tuple[str, ...] = ()) -> TaskConfig:
     except json.JSONDecodeError as e:
         raise UserInputError(f"Corrupt config {path}: {e}") from None
     if isinstance(raw, dict) and isinstance(raw.get("safety"), dict):
-        # `save_config` writes every field: without braking_time, the run trained before it existed
-        raw["safety"].setdefault("braking_time", 0.0)
+        from locomotion.deploy import SCHEMA_2_SAFETY  # MuJoCo's import, only where a run is read
+
+        # `save_config` writes every field: without braking_time and one_way_coast, the run trained
+        # before they existed; one with braking_time only, before the one-way coast
+        raw["safety"] = SCHEMA_2_SAFETY | raw["safety"]
     return config_from_dict(raw, overrides)

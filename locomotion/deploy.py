@@ -38,7 +38,8 @@ from typing import Any, NoReturn
 import mujoco
 import numpy as np
 
-SCHEMA_VERSION = 3  # 2: joints' position and velocity limits, the safety filter; 3: its braking time
+# 2: joints' position and velocity limits, the safety filter; 3: its braking time and one-way coast
+SCHEMA_VERSION = 3
 PD_LAW = "tau = clip(kp * (q_target - q) - kd * qdot, -effort_limit, effort_limit)"
 TARGET_LAW = "q_target = default_pos + scale * a"
 COMMAND_ORDER = ("vx", "vy", "yaw_rate")
@@ -109,6 +110,12 @@ class Safety:
     position_alpha: float  # α of the position limits' barrier, in (0, 1]
     velocity_alpha: float  # α of the velocity limits' barrier, in (0, 1]
     braking_time: float  # t_b, s: the position barrier's braking distance per unit of speed, ≥ 0
+    # a joint whose PD settles within a policy step coasts only toward the limit it moves to
+    one_way_coast: bool
+
+
+# What schema 2's filter did, in the fields it lacked: no braking distance, every joint coasting both ways
+SCHEMA_2_SAFETY = {"braking_time": 0.0, "one_way_coast": False}
 
 
 @dataclass(frozen=True)
@@ -203,12 +210,12 @@ def spec_from_dict(raw: Any, where: str) -> PolicySpec:
     if not isinstance(raw, dict):
         raise DeployError(f"{where}: expected a JSON object, got {type(raw).__name__}")
     version = raw.get("schema_version")
-    if version == 2:  # its safety filter had no braking distance
+    if version == 2:  # its safety filter had no braking distance, and no one-way coast
         safety = raw.get("safety")
         raw = (
             raw
             | {"schema_version": 3}
-            | ({"safety": {"braking_time": 0.0} | safety} if isinstance(safety, dict) else {})
+            | ({"safety": SCHEMA_2_SAFETY | safety} if isinstance(safety, dict) else {})
         )
     elif version != SCHEMA_VERSION:
         raise DeployError(f"{where}: schema_version is {version!r}; this runner reads {SCHEMA_VERSION} and 2")
@@ -354,33 +361,51 @@ def safe_intervals(
     kd: Array,
     safety: Safety,
     dt: float,
+    settles: Array | float = 0.0,
 ) -> dict[str, tuple[Array, Array]]:
     """Each constraint's interval (low, high) of q* per joint, by name, in the order `safe_target`
     clips into them (the derivation: `locomotion/sim/safety.py`).
 
     q, q̇: the joints' state; `previous`: the target applied last step (q itself after a reset);
     `limits`: (q_lo, q_hi, v_max, τ_max), ±inf where a joint has none; kp, kd: the PD gains; dt: T,
-    the policy period. Every operation is elementwise and written once for numpy and torch alike.
+    the policy period; `settles`: 1 for a joint whose PD settles within the step (`settles_within`),
+    else 0. Every operation is elementwise and written once for numpy and torch alike.
     """
     q_low, q_high, v_max, tau_max = limits
     alpha_q, alpha_v, t_b = safety.position_alpha, safety.velocity_alpha, safety.braking_time
     error = q - previous  # e = q − q*_prev: a load holding the joint off its target
     drift = (1 - alpha_v) * qd
-    coast = q - dt * qd
+    # the coast c, T q̇ past the target; with the one-way coast, a joint that settles carries its
+    # velocity only toward the limit it moves to: c_hi = max(q̇, 0) + (1 − s) min(q̇, 0), c_lo alike
+    two_way = 1 - settles * float(safety.one_way_coast)
+    coast_high = qd.clip(min=0) + two_way * qd.clip(max=0)
+    coast_low = qd.clip(max=0) + two_way * qd.clip(min=0)
     # h = distance to the limit − braking distance t_b · (speed toward it)
     h_low = q - q_low + t_b * qd.clip(max=0)
     h_high = q_high - q - t_b * qd.clip(min=0)
     return {
         # V: q* ∈ q + T [(1 − α_v) q̇ − α_v v_max, (1 − α_v) q̇ + α_v v_max]
         "velocity": (q + dt * (drift - alpha_v * v_max), q + dt * (drift + alpha_v * v_max)),
-        # P: q* ∈ [q − α_q h_lo − T q̇ − min(e, 0), q + α_q h_hi − T q̇ − max(e, 0)]
+        # P: q* ∈ [q − α_q h_lo − T c_lo − min(e, 0), q + α_q h_hi − T c_hi − max(e, 0)]
         "position": (
-            coast - alpha_q * h_low - error.clip(max=0),
-            coast + alpha_q * h_high - error.clip(min=0),
+            q - dt * coast_low - alpha_q * h_low - error.clip(max=0),
+            q - dt * coast_high + alpha_q * h_high - error.clip(min=0),
         ),
         # E: q* ∈ q + [(kd q̇ − τ_max) / kp, (kd q̇ + τ_max) / kp]
         "effort": (q + (kd * qd - tau_max) / kp, q + (kd * qd + tau_max) / kp),
     }
+
+
+def settles_within(kp: np.ndarray, kd: np.ndarray, inverse_inertia: np.ndarray, dt: float) -> np.ndarray:
+    """1.0 for each joint whose PD, from rest on the joint's own inertia I (1 / `dof_invweight0`),
+    first reaches its target within dt, else 0.0. With ω = √(kp / I) and ζ = kd / (2 I ω), an
+    underdamped step response crosses its target first at t = (π − arccos ζ) / (ω √(1 − ζ²)); an
+    overdamped one (ζ ≥ 1) never does."""
+    omega = np.sqrt(kp * inverse_inertia)
+    zeta = kd * inverse_inertia / (2 * omega)
+    with np.errstate(invalid="ignore", divide="ignore"):  # ζ ≥ 1: NaN or inf, never settles
+        crossing = (np.pi - np.arccos(np.minimum(zeta, 1))) / (omega * np.sqrt(1 - np.minimum(zeta, 1) ** 2))
+    return ((zeta < 1) & (crossing <= dt)).astype(np.float64)
 
 
 def safe_target(target: Array, intervals: dict[str, tuple[Array, Array]]) -> Array:
@@ -452,6 +477,8 @@ class Scene:
                 if not joint.kp > 0:
                     raise DeployError(f"{where}: safety.enabled needs kp > 0; joints[{i}].kp is {joint.kp}")
         self.kp, self.kd = np.array([j.kp for j in joints]), np.array([j.kd for j in joints])
+        inverse_inertia = self.model.dof_invweight0[self.dof_adr]
+        self.settles = settles_within(self.kp, self.kd, inverse_inertia, spec.control.policy_dt)
         self.limits = (  # (q_lo, q_hi, v_max, τ_max) of `safe_intervals`
             np.array([-math.inf if j.position_range is None else j.position_range[0] for j in joints]),
             np.array([math.inf if j.position_range is None else j.position_range[1] for j in joints]),
@@ -617,8 +644,9 @@ class Controller:
             scene = self.scene
             q, qd = data.qpos[scene.qpos_adr], data.qvel[scene.dof_adr]
             previous = q if self._applied is None else self._applied
+            dt = spec.control.policy_dt
             intervals = safe_intervals(
-                q, qd, previous, scene.limits, scene.kp, scene.kd, spec.safety, spec.control.policy_dt
+                q, qd, previous, scene.limits, scene.kp, scene.kd, spec.safety, dt, scene.settles
             )
             target = safe_target(target, intervals)
         self._applied = target

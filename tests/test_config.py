@@ -79,13 +79,18 @@ def test_resolved_config_round_trips(tmp_path):
     assert read_config(tmp_path / "config.json") == task
 
 
-def test_a_run_from_before_the_braking_time_reads_without_one(tmp_path):
-    # its config.json has no safety.braking_time, and its filter trained without a braking distance
+@pytest.mark.parametrize("missing", [("braking_time", "one_way_coast"), ("one_way_coast",)])
+def test_a_run_from_before_the_braking_time_or_the_one_way_coast_reads_without_them(tmp_path, missing):
+    # its config.json lacks them, and its filter trained without them; one from between, with
+    # braking_time only, keeps its braking_time
     save_config(load_task("go1-flat", ("safety.enabled=true",)), tmp_path / "config.json")
     raw = json.loads((tmp_path / "config.json").read_text())
-    assert raw["safety"].pop("braking_time") == 0.06
+    for field in missing:
+        raw["safety"].pop(field)
     (tmp_path / "config.json").write_text(json.dumps(raw))
-    assert read_config(tmp_path / "config.json").safety.braking_time == 0.0
+    safety = read_config(tmp_path / "config.json").safety
+    assert safety.braking_time == (0.0 if "braking_time" in missing else 0.06)
+    assert safety.one_way_coast is False
 
 
 def test_the_command_curriculum_follows_a_reward_term_of_the_task():

@@ -119,14 +119,17 @@ def _edited(go1_export: Path, tmp_path: Path, edit) -> Path:
 
 
 def test_a_schema_2_policy_json_reads_its_filter_without_a_braking_distance(go1_export, tmp_path):
-    # schema 2's filter had none: the runner filters as its training did
-    folder = _edited(
-        go1_export,
-        tmp_path,
-        lambda raw: (_set("schema_version", 2)(raw), _set("safety.braking_time", KeyError)(raw)),
-    )
-    assert deploy.load_export(folder).spec.safety.braking_time == 0.0
-    assert deploy.load_export(go1_export).spec.safety.braking_time == 0.06  # schema 3 carries its own
+    # schema 2's filter had neither a braking distance nor the one-way coast: the runner filters as
+    # its training did
+    def schema_2(raw):
+        _set("schema_version", 2)(raw)
+        _set("safety.braking_time", KeyError)(raw)
+        _set("safety.one_way_coast", KeyError)(raw)
+
+    safety = deploy.load_export(_edited(go1_export, tmp_path, schema_2)).spec.safety
+    assert (safety.braking_time, safety.one_way_coast) == (0.0, False)
+    safety = deploy.load_export(go1_export).spec.safety  # schema 3 carries its own
+    assert (safety.braking_time, safety.one_way_coast) == (0.06, True)
 
 
 def _set(path: str, value: Any) -> Callable[[dict], None]:
@@ -237,7 +240,7 @@ def test_the_all_row_weighs_errors_by_counted_steps():
 def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_export, tmp_path, monkeypatch):
     spec = deploy.read_spec((go1_export / "policy.json").read_text())
     assert spec.safety == deploy.Safety(
-        enabled=False, position_alpha=0.2, velocity_alpha=0.5, braking_time=0.06
+        enabled=False, position_alpha=0.2, velocity_alpha=0.5, braking_time=0.06, one_way_coast=True
     )  # the task's
     hip, _, calf = spec.joints[:3]
     assert hip.position_range == pytest.approx((-0.863, 0.863)) and hip.velocity_limit == 30.1
@@ -245,14 +248,15 @@ def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_expor
     folder = tmp_path / "export"
     shutil.copytree(go1_export, folder)
     raw = json.loads((folder / "policy.json").read_text())
-    raw["safety"] = {"enabled": True, "position_alpha": 0.3, "velocity_alpha": 0.4, "braking_time": 0.05}
+    safety = {"position_alpha": 0.3, "velocity_alpha": 0.4, "braking_time": 0.05, "one_way_coast": True}
+    raw["safety"] = {"enabled": True} | safety
     (folder / "policy.json").write_text(json.dumps(raw))
     calls = []
     original = deploy.safe_intervals
 
-    def recorded(q, qd, previous, limits, kp, kd, safety, dt):
-        calls.append((q.copy(), previous.copy(), safety, dt, limits[2]))
-        return original(q, qd, previous, limits, kp, kd, safety, dt)
+    def recorded(q, qd, previous, limits, kp, kd, safety, dt, settles):
+        calls.append((q.copy(), previous.copy(), safety, dt, limits[2], settles))
+        return original(q, qd, previous, limits, kp, kd, safety, dt, settles)
 
     monkeypatch.setattr(deploy, "safe_intervals", recorded)
     filtered = []  # (q* in, q* out) of each step
@@ -270,11 +274,14 @@ def test_the_spec_carries_the_limits_and_the_runner_filters_as_it_says(go1_expor
     for _ in range(5):
         controller.step(data, np.array([0.5, 0.0, 0.0]))
         applied.append(data.ctrl[controller.scene.actuators].copy())
-    assert len(calls) == 5 and calls[0][2] == deploy.Safety(True, 0.3, 0.4, 0.05) and calls[0][3] == 0.02
+    assert (
+        len(calls) == 5 and calls[0][2] == deploy.Safety(True, 0.3, 0.4, 0.05, True) and calls[0][3] == 0.02
+    )
     np.testing.assert_array_equal(calls[0][1], calls[0][0])  # after a reset, q*_prev = q: e = 0
     for (_, previous, *_), last in zip(calls[1:], applied, strict=False):
         np.testing.assert_array_equal(previous, last)  # then the target it applied last step
     np.testing.assert_array_equal(calls[0][4], [30.1, 30.1, 20.06] * 4)
+    np.testing.assert_array_equal(calls[0][5], [0.0] * 12)  # no go1 PD settles within a step
     assert len(filtered) == 5 and any(not np.array_equal(given, safe) for given, safe in filtered)
     for (_, safe), ctrl in zip(filtered, applied, strict=True):
         np.testing.assert_array_equal(ctrl, safe)  # the filter's target is the one applied

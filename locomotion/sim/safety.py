@@ -6,8 +6,12 @@ that the env (training, eval, play) and the export's plain-MuJoCo runner filter 
 Per joint, with T the policy period, q, q̇ the joint's state at a policy step k, q*_prev the target
 applied at step k − 1 (q itself after a reset) and e = q − q*_prev its tracking error:
 
-  Model of one step:  q_{k+1} = q* + T q̇ + d.
-    The joint reaches its target, carried on by its present velocity; d is the part of the present
+  Model of one step:  q_{k+1} = q* + T c + d.
+    The joint reaches its target, carried on by its present velocity, the coast c = q̇. A joint
+    whose PD settles within the step (`deploy.settles_within`: from rest, on the joint's own inertia,
+    it reaches its target by T; g1's ankles, ωT ≈ 4, and no joint of go1, ωT ≤ 1.1) lands on its
+    target and rebounds rather than coasting on: with `one_way_coast` its coast counts only toward
+    the limit it moves to, c = max(q̇, 0) for q_hi and min(q̇, 0) for q_lo. d is the part of the present
     error that pushes toward the limit considered (d = max(e, 0) for q_hi, min(e, 0) for q_lo): a
     load that holds the joint beyond its target, which the PD is not overcoming, is assumed to stay.
     Its velocity after the step: q̇_{k+1} = (q* − q) / T for V (the PD's own speed), and q̇ kept for
@@ -20,7 +24,7 @@ applied at step k − 1 (q itself after a reset) and e = q − q*_prev its track
   P, positions:  h = distance to the limit − braking distance t_b · (speed toward it), α = α_q:
     h_hi = q_hi − q − t_b max(q̇, 0),  h_lo = q − q_lo − t_b max(−q̇, 0)  (t_b = `braking_time`);
     the speed being kept, the braking distance is the same on both sides of the inequality, so
-    q* ≤ q + α_q h_hi − T q̇ − max(e, 0),   q* ≥ q − α_q h_lo − T q̇ − min(e, 0).
+    q* ≤ q + α_q h_hi − T c_hi − max(e, 0),   q* ≥ q − α_q h_lo − T c_lo − min(e, 0).
     By default t_b = 0.06 s (3 policy steps at 50 Hz): the one-step barrier (t_b = 0) let go1's
     calves sink out of their ranges at 1 to 3.4 rad/s (below).
   V, velocities:  h = v_max − q̇ and h = v_max + q̇, with α = α_v:
@@ -45,15 +49,21 @@ is coarse (a soft PD lags its target and overshoots it), which the velocity, loa
 absorb only in part. Under uniform random actions of ±20 (tests/sim/test_safety.py's walk, seeds 1
 to 15) go1's joints stay inside their ranges (with t_b = 0, three walks passed them by up to 0.039
 rad: a calf held down by the body's weight, its motor well inside its 35.5 N·m, sank for five steps
-while the one-step model expected it to stop). g1's ankles stay inside theirs only with α_v = 0.05
-(g1-flat's and g1-rough's setting): at 0.5 they passed them by 0.03 to 0.14 rad on every seed, driven by loads
+while the one-step model expected it to stop). g1's ankles stay inside theirs (seeds 1 to 30) only
+with α_v = 0.05 (g1-flat's and g1-rough's setting) and the one-way coast (without it, seed 21's
+passed its range by 0.003 rad: an ankle moving away from its lower limit was expected to coast
+0.085 rad on, was given a target 4 mrad inside the limit, and overshot it). At α_v = 0.5 they
+passed them by 0.03 to 0.14 rad on every seed, driven by loads
 through the foot beyond the motors' 50 N·m for several steps, which this barrier, reading only the
 joint's own state, does not foresee (ankle targets kept within 10 % of the way from the default
 pose to a limit held them on all 15 walks; within 30 %, on 8). A small α_v slows every joint's
 target, and so the body, and with it those loads; it changes more targets (93 to 94 % of an
-untrained g1 policy's, against 59 to 60 %). The coast term misleads for g1's ankles: their PD
-(ω T ≈ 4) reaches its target within a step and rebounds, so q̇ at a step's end says little of the
-next step (a fit of q_{k+1} − q* on T q̇ gives −0.12 to 0.16, not 1).
+untrained g1 policy's, against 59 to 60 %). Why the ankles coast one way: their PD (ω T ≈ 4)
+reaches its target within a step and rebounds, so q̇ at a step's end says little of the next step (a
+fit of q_{k+1} − q* on T q̇ gives −0.12 to 0.16 on g1's ankles, 0.76 to 1.43 on go1's joints). The
+one-way coast on every joint held g1's 30 walks too but let go1's pass a range on 7 of 15: go1's
+soft PDs do carry on, and the targets beyond q that brake a joint running toward its other limit
+would be cut.
 """
 
 from __future__ import annotations
@@ -65,7 +75,7 @@ import numpy as np
 import torch
 
 from locomotion.config import SafetyConfig
-from locomotion.deploy import SAFETY_CONSTRAINTS, Safety, safe_intervals, safe_target
+from locomotion.deploy import SAFETY_CONSTRAINTS, Safety, safe_intervals, safe_target, settles_within
 from locomotion.errors import UserInputError
 from locomotion.sim.scene import Scene
 
@@ -104,6 +114,9 @@ class SafetyFilter:
             torch.as_tensor(x, dtype=torch.float32, device=device) for x in joint_limits(scene)
         )
         self._limits = (low, high, velocity, effort)
+        joints, inverse_inertia = scene.joints, scene.model.dof_invweight0[scene.joint_dof_adr]
+        settles = settles_within(joints.kp, joints.kd, inverse_inertia, policy_dt)  # from the nominal gains
+        self._settles = torch.as_tensor(settles, dtype=torch.float32, device=device)
         self.applied = self._joint_pos().clone()  # q*_prev [N, nj]
         # Σ over steps of the share changed, the mean |Δq*|, and the share outside each constraint
         self._sums = torch.zeros(2 + len(SAFETY_CONSTRAINTS), device=device)
@@ -117,7 +130,9 @@ class SafetyFilter:
         sim = self._sim
         kp, kd = sim.actuator_gainprm[..., 0], -sim.actuator_biasprm[..., 2]  # τ = kp q* − kp q − kd q̇
         q, qd = self._joint_pos(), sim.qvel[:, self._dof_adr]
-        intervals = safe_intervals(q, qd, self.applied, self._limits, kp, kd, self._spec, self._dt)
+        intervals = safe_intervals(
+            q, qd, self.applied, self._limits, kp, kd, self._spec, self._dt, self._settles
+        )
         safe = safe_target(targets, intervals)
         self.applied.copy_(safe)
         change = (safe - targets).abs()

@@ -15,7 +15,7 @@ import torch
 from locomotion.algos import ALGORITHMS
 from locomotion.checked_dataclasses import to_dict
 from locomotion.config import TaskConfig, config_from_dict
-from locomotion.deploy import DeployError, PolicySpec, spec_from_dict, spec_json
+from locomotion.deploy import SCHEMA_2_SAFETY, DeployError, PolicySpec, spec_from_dict, spec_json
 from locomotion.errors import UserInputError, first_line
 from locomotion.files import write_atomic
 from locomotion.policy_spec import flat_ground_spec
@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from locomotion.env.env import LocomotionEnv
 
 # 1: the task and observation layout as JSON text, and no policy spec. 2 keeps a policy.json of
-# deploy.SCHEMA_VERSION 2, 3 of schema 3 (the safety filter's braking time): a new schema version is a
-# new format here, with an upgrade from the one before.
+# deploy.SCHEMA_VERSION 2, 3 of schema 3 (the safety filter's braking time and one-way coast): a new
+# schema version is a new format here, with an upgrade from the one before.
 CHECKPOINT_FORMAT = 3
 _NAME = re.compile(r"model_(\d+)\.pt")
 
@@ -200,12 +200,12 @@ def _from_format_1(raw: dict[str, Any]) -> CheckpointMeta:
 
 
 def _from_format_2(raw: dict[str, Any]) -> dict[str, Any]:
-    """Format 2's safety filter had no braking distance: its task gets braking_time 0, as its spec does
-    (`spec_from_dict` reads schema 2 so)."""
+    """Format 2's safety filter had no braking distance and no one-way coast: its task gets schema 2's
+    filter, as its spec does (`spec_from_dict` reads schema 2 so)."""
     task = raw["task"]
     if not isinstance(task, dict) or not isinstance(task.get("safety", {}), dict):
         return raw  # decoding names what is wrong
-    return raw | {"task": task | {"safety": {"braking_time": 0.0} | task.get("safety", {})}}
+    return raw | {"task": task | {"safety": SCHEMA_2_SAFETY | task.get("safety", {})}}
 
 
 def _check_robot_unchanged(raw: dict[str, Any], meta: CheckpointMeta) -> None:

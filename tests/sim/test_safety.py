@@ -10,12 +10,12 @@ import pytest
 import torch
 
 from locomotion.config import load_task
-from locomotion.deploy import Safety, safe_intervals, safe_target
+from locomotion.deploy import Safety, safe_intervals, safe_target, settles_within
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 
 T = 0.02  # policy period, s
-SAFETY = Safety(enabled=True, position_alpha=0.5, velocity_alpha=0.5, braking_time=0.06)
+SAFETY = Safety(enabled=True, position_alpha=0.5, velocity_alpha=0.5, braking_time=0.06, one_way_coast=True)
 # one joint's limits: q in [−1, 1] rad, |q̇| <= 10 rad/s, |τ| <= 10 N·m; kp = 20, kd = 1
 LIMITS = (np.array([-1.0]), np.array([1.0]), np.array([10.0]), np.array([10.0]))
 KP, KD = np.array([20.0]), np.array([1.0])
@@ -25,11 +25,18 @@ NO_VELOCITY_LIMIT = (LIMITS[0], LIMITS[1], np.array([np.inf]), LIMITS[3])
 
 
 def _safe(
-    target: float, q: float, qd: float, previous: float | None = None, safety=SAFETY, limits=LIMITS
+    target: float,
+    q: float,
+    qd: float,
+    previous: float | None = None,
+    safety=SAFETY,
+    limits=LIMITS,
+    settles: float = 0.0,
 ) -> float:
     previous = q if previous is None else previous
     state = (np.array([q]), np.array([qd]), np.array([previous]))
-    return float(safe_target(np.array([target]), safe_intervals(*state, limits, KP, KD, safety, T))[0])
+    intervals = safe_intervals(*state, limits, KP, KD, safety, T, np.array([settles]))
+    return float(safe_target(np.array([target]), intervals)[0])
 
 
 def test_each_constraint_by_hand():
@@ -50,7 +57,7 @@ def test_each_constraint_by_hand():
     # at q̇ = 4): the torque kp (q* − q) − kd q̇ stays in ±10 for q* in [(4 − 10)/20, (4 + 10)/20] =
     # [−0.3, 0.7]
     args = (np.array([0.0]), np.array([4.0]), np.array([0.0]))
-    loose = Safety(True, 1.0, 0.5, 0.06)
+    loose = Safety(True, 1.0, 0.5, 0.06, True)
     for target, expected in ((0.8, 0.68), (0.5, 0.5), (-0.9, -0.3)):
         safe = safe_target(np.array([target]), safe_intervals(*args, NO_VELOCITY_LIMIT, KP, KD, loose, T))
         assert float(safe[0]) == pytest.approx(expected), target
@@ -66,6 +73,33 @@ def test_the_braking_distance_by_hand():
     # moving away from a limit leaves its braking distance 0: at q = 0.5 moving down at 5 rad/s the
     # top is 0.5 + 0.5 · 0.5 + 0.1 = 0.85, above E's top 0.5 + (−5 + 10)/20 = 0.75, which binds
     assert _safe(2.0, 0.5, -5.0, limits=NO_VELOCITY_LIMIT) == pytest.approx(0.75)
+
+
+def test_a_joint_that_settles_within_a_step_coasts_only_toward_the_limit_it_moves_to():
+    # q = 0.5 moving down at 2 rad/s, no velocity limit: h_hi = 0.5 (moving away: no braking
+    # distance); P's top q + α_q h_hi − T q̇ = 0.5 + 0.25 + 0.04 = 0.79 when the joint coasts both
+    # ways, 0.75 when it settles and coasts only toward the limit it moves to (E's top is 0.9)
+    assert _safe(2.0, 0.5, -2.0, limits=NO_VELOCITY_LIMIT) == pytest.approx(0.79)
+    assert _safe(2.0, 0.5, -2.0, limits=NO_VELOCITY_LIMIT, settles=1.0) == pytest.approx(0.75)
+    two_way = dataclasses.replace(SAFETY, one_way_coast=False)
+    assert _safe(2.0, 0.5, -2.0, safety=two_way, limits=NO_VELOCITY_LIMIT, settles=1.0) == pytest.approx(0.79)
+    # toward the limit, both coast: h_hi = 0.5 − 0.06 · 2 = 0.38, top 0.5 + 0.19 − 0.04 = 0.65
+    for settles in (0.0, 1.0):
+        assert _safe(2.0, 0.5, 2.0, limits=NO_VELOCITY_LIMIT, settles=settles) == pytest.approx(0.65)
+    # mirrored at the bottom: q = −0.5 moving up at 2 rad/s, the bottom −0.79 or −0.75
+    assert _safe(-2.0, -0.5, 2.0, limits=NO_VELOCITY_LIMIT) == pytest.approx(-0.79)
+    assert _safe(-2.0, -0.5, 2.0, limits=NO_VELOCITY_LIMIT, settles=1.0) == pytest.approx(-0.75)
+
+
+def test_a_pd_settles_within_a_step_if_its_step_response_crosses_its_target_by_then():
+    # I = 1, kp = 10⁴: ω = 100 rad/s; kd = 100: ζ = 0.5, first crossing (π − π/3) / (100 √0.75) = 0.02418 s
+    kp, inverse_inertia = np.full(4, 1e4), np.ones(4)
+    kd = np.array([100.0, 100.0, 0.0, 200.0])  # ζ = 0.5, 0.5, 0 (at π/2 / 100 = 0.0157 s), 1 (never)
+    dt = np.array([0.024, 0.0242, 0.016, 1.0])
+    settled = [
+        settles_within(kp[i : i + 1], kd[i : i + 1], inverse_inertia[i : i + 1], dt[i])[0] for i in range(4)
+    ]
+    assert settled == [0.0, 1.0, 1.0, 0.0]
 
 
 def test_when_the_intervals_do_not_meet_the_effort_limit_wins():
@@ -136,12 +170,19 @@ def test_under_random_actions_joints_stay_inside_their_ranges_and_below_their_ve
     assert no_braking > 0.01  # and fails without the braking distance
 
 
-def test_g1_stays_inside_its_ranges_at_its_velocity_alpha():
+def test_g1_stays_inside_its_ranges_at_its_velocity_alpha_with_its_ankles_coasting_one_way():
     # g1-flat sets α_v = 0.05; at 0.5, seed 4's walk let an ankle roll pass its range by 0.128 rad
     assert load_task("g1-flat").safety.velocity_alpha == 0.05
     worst, fastest, _ = _random_walk(safety=True, task="g1-flat", seed=4)
     assert worst == 0 and fastest <= 1.0
     assert _random_walk(True, task="g1-flat", seed=4, overrides=("safety.velocity_alpha=0.5",))[0] > 0.05
+    # g1's ankles alone settle within a step; coasting both ways, seed 21's walk let one pass its range
+    env = LocomotionEnv(load_task("g1-flat", ("safety.enabled=true",)), 1, device="cpu")
+    assert env.safety is not None
+    ankles = ["ankle" in name for name in env.sim.scene.joints.names]
+    assert env.safety._settles.tolist() == [float(a) for a in ankles]
+    assert _random_walk(True, task="g1-flat", seed=21)[0] == 0
+    assert _random_walk(True, task="g1-flat", seed=21, overrides=("safety.one_way_coast=false",))[0] > 0.002
 
 
 def test_the_log_says_which_constraint_each_target_was_outside():

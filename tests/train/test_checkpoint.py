@@ -181,15 +181,15 @@ def test_a_format_1_checkpoint_reads_with_its_spec_made_from_its_robot():
 
 
 def test_a_format_2_checkpoint_s_safety_filter_reads_without_its_braking_distance(saved_checkpoint):
-    # format 2 (schema 2): a safety filter without braking_time, in the task and in the spec alike
+    # format 2 (schema 2): a safety filter without braking_time and the one-way coast, in the task and
+    # in the spec alike
     meta = saved_checkpoint["meta"]
     task = meta["task"] | {"safety": {"enabled": True, "position_alpha": 0.3, "velocity_alpha": 0.4}}
     spec = meta["spec"] | {"schema_version": 2, "safety": task["safety"]}
     read = CheckpointMeta.from_dict(meta | {"format": 2, "task": task, "spec": spec}, "format 2")
-    assert read.task.safety == SafetyConfig(
-        enabled=True, position_alpha=0.3, velocity_alpha=0.4, braking_time=0.0
-    )
-    assert read.spec.safety == Safety(enabled=True, position_alpha=0.3, velocity_alpha=0.4, braking_time=0.0)
+    schema_2 = {"position_alpha": 0.3, "velocity_alpha": 0.4, "braking_time": 0.0, "one_way_coast": False}
+    assert read.task.safety == SafetyConfig(enabled=True, **schema_2)
+    assert read.spec.safety == Safety(enabled=True, **schema_2)
     assert read.to_dict()["format"] == 3 and read.to_dict()["spec"]["schema_version"] == 3
 
 
