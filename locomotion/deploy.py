@@ -401,11 +401,12 @@ def settles_within(kp: np.ndarray, kd: np.ndarray, inverse_inertia: np.ndarray, 
     first reaches its target within dt, else 0.0. With ω = √(kp / I) and ζ = kd / (2 I ω), an
     underdamped step response crosses its target first at t = (π − arccos ζ) / (ω √(1 − ζ²)); an
     overdamped one (ζ ≥ 1) never does."""
-    omega = np.sqrt(kp * inverse_inertia)
-    zeta = kd * inverse_inertia / (2 * omega)
-    with np.errstate(invalid="ignore", divide="ignore"):  # ζ ≥ 1: NaN or inf, never settles
-        crossing = (np.pi - np.arccos(np.minimum(zeta, 1))) / (omega * np.sqrt(1 - np.minimum(zeta, 1) ** 2))
-    return ((zeta < 1) & (crossing <= dt)).astype(np.float64)
+    # ζ ≥ 1 never crosses (t = π / 0 = inf), nor does a joint without stiffness (kp = 0: NaN)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        omega = np.sqrt(kp * inverse_inertia)
+        zeta = np.minimum(kd * inverse_inertia / (2 * omega), 1.0)
+        crossing = (np.pi - np.arccos(zeta)) / (omega * np.sqrt(1 - zeta**2))
+    return (crossing <= dt).astype(np.float64)
 
 
 def safe_target(target: Array, intervals: dict[str, tuple[Array, Array]]) -> Array:

@@ -4,6 +4,7 @@ changed, and under uniform random actions in the real simulator no joint leaves 
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -100,6 +101,9 @@ def test_a_pd_settles_within_a_step_if_its_step_response_crosses_its_target_by_t
         settles_within(kp[i : i + 1], kd[i : i + 1], inverse_inertia[i : i + 1], dt[i])[0] for i in range(4)
     ]
     assert settled == [0.0, 1.0, 1.0, 0.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a passive joint (kp = 0, with or without damping): no warning
+        assert settles_within(np.zeros(2), np.array([0.0, 1.0]), np.ones(2), 0.02).tolist() == [0.0, 0.0]
 
 
 def test_when_the_intervals_do_not_meet_the_effort_limit_wins():
