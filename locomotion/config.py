@@ -429,7 +429,9 @@ def read_config(path: Path, overrides: tuple[str, ...] = ()) -> TaskConfig:
     except json.JSONDecodeError as e:
         raise UserInputError(f"Corrupt config {path}: {e}") from None
     if isinstance(raw, dict) and isinstance(raw.get("safety"), dict):
-        from locomotion.deploy import SCHEMA_2_SAFETY  # MuJoCo's import, only where a run is read
+        # deploy stays standalone (numpy, mujoco, onnxruntime), so the config reads its constant, and
+        # lazily: MuJoCo loads only where a run is read, not for `--help` or `list`
+        from locomotion.deploy import SCHEMA_2_SAFETY
 
         # `save_config` writes every field: without braking_time and one_way_coast, the run trained
         # before they existed; one with braking_time only, before the one-way coast

@@ -361,7 +361,7 @@ def safe_intervals(
     kd: Array,
     safety: Safety,
     dt: float,
-    settles: Array | float = 0.0,
+    settles: Array,
 ) -> dict[str, tuple[Array, Array]]:
     """Each constraint's interval (low, high) of q* per joint, by name, in the order `safe_target`
     clips into them (the derivation: `locomotion/sim/safety.py`).
@@ -397,10 +397,11 @@ def safe_intervals(
 
 
 def settles_within(kp: np.ndarray, kd: np.ndarray, inverse_inertia: np.ndarray, dt: float) -> np.ndarray:
-    """1.0 for each joint whose PD, from rest on the joint's own inertia I (1 / `dof_invweight0`),
-    first reaches its target within dt, else 0.0. With ω = √(kp / I) and ζ = kd / (2 I ω), an
-    underdamped step response crosses its target first at t = (π − arccos ζ) / (ω √(1 − ζ²)); an
-    overdamped one (ζ ≥ 1) never does."""
+    """1.0 for each joint whose PD, from rest, first reaches its target within dt, else 0.0: a
+    continuous-time test on the inertia 1 / I⁻¹ that MuJoCo's `dof_invweight0` gives, (M⁻¹)ᵢᵢ at the
+    model's reference pose with the base and the other joints free. With ω = √(kp / I) and
+    ζ = kd / (2 I ω), an underdamped step response crosses its target first at
+    t = (π − arccos ζ) / (ω √(1 − ζ²)), so never before ωT = π/2; an overdamped one (ζ ≥ 1) never."""
     # ζ ≥ 1 never crosses (t = π / 0 = inf), nor does a joint without stiffness (kp = 0: NaN)
     with np.errstate(divide="ignore", invalid="ignore"):
         omega = np.sqrt(kp * inverse_inertia)

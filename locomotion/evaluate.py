@@ -49,6 +49,8 @@ class TrackingMetrics:
         """Count the step the env just took. Envs that fell in it were already reset: drop them."""
         env = self.env
         self.step += 1
+        # up at this step's start, past the warm-up: the rewards it earned count, a fall's too
+        self.stepped = self.up & (self.step > self.warmup_steps)
         self.up &= ~result.terminated
         self.steps_up += self.up
         self.end_xy.copy_(torch.where(self.up[:, None], env.state.base_pos[:, :2], self.end_xy))
@@ -78,22 +80,24 @@ class TrackingMetrics:
 
 
 class RewardRates:
-    """Each reward term's rate per second, its weight included (as training logs
-    `Episode_Reward/<term>`), over the steps `TrackingMetrics` counts, kept in place on the device.
-    Terms before `only_positive_rewards`' clip of their sum."""
+    """Each reward term's mean rate per second, its weight included, over the steps of each robot
+    from the warm-up to its first fall (that step's termination penalty included), kept in place on
+    the device. Terms before `only_positive_rewards`' clip of their sum. Training's
+    `Episode_Reward/<term>` divides by the nominal episode length instead, so the two differ where
+    episodes end early."""
 
     def __init__(self, env: LocomotionEnv):
         self.env = env
         self.sums = torch.zeros_like(env.rewards.last)  # [N, K] Σ over counted steps of w_i f_i dt
         self.steps = torch.zeros(env.num_envs, device=env.device)
 
-    def add(self, counted: torch.Tensor) -> None:
-        """Add this step's weighted terms for the envs in `counted` [N] bool."""
-        self.sums += self.env.rewards.last * counted[:, None]
-        self.steps += counted
+    def add(self, stepped: torch.Tensor) -> None:
+        """Add this step's weighted terms for the envs in `stepped` [N] bool."""
+        self.sums += self.env.rewards.last * stepped[:, None]
+        self.steps += stepped
 
     def summary(self, envs: torch.Tensor) -> dict[str, float]:
-        """{term: Σ w_i f_i dt / (counted steps · dt)} over the envs in `envs` [N] bool (NaN if none)."""
+        """{term: Σ w_i f_i dt / (steps added · dt)} over the envs in `envs` [N] bool (NaN if none)."""
         seconds = self.steps[envs].sum() * self.env.step_dt
         rates = (self.sums[envs].sum(dim=0) / seconds).tolist()
         return dict(zip(self.env.rewards.names, rates, strict=True))
@@ -105,20 +109,22 @@ def run_policy(
     steps: int,
     metrics: TrackingMetrics,
     recorder: Recorder | None = None,
-    measures: tuple[GaitMetrics | RewardRates, ...] = (),
+    gait: GaitMetrics | None = None,
+    rewards: RewardRates | None = None,
     graph: bool = True,
 ) -> None:
     """Step `env` with the checkpoint's policy (or a `NO_NETWORK` one, by name); each policy step
-    (actions, env step, metrics and `measures` of the steps they count) is replayed from CUDA graphs
-    on CUDA, unless `graph` is off."""
+    (actions, env step, metrics) is replayed from CUDA graphs on CUDA, unless `graph` is off."""
     policy = policy_for(checkpoint, env)
     obs = env.obs.clone()  # the policy's input, written in place every step
 
     def policy_step() -> StepResult:
         result = env.step(policy(obs))
         metrics.add(result)
-        for measure in measures:
-            measure.add(metrics.counted)
+        if gait is not None:
+            gait.add(metrics.counted)
+        if rewards is not None:
+            rewards.add(metrics.stepped)
         obs.update_(result.obs)
         return result
 
@@ -161,7 +167,7 @@ def evaluate(env: LocomotionEnv, checkpoint: Path, graph: bool = True) -> EvalRe
     metrics = TrackingMetrics(env, warmup_steps=round(spec.warmup_s / env.step_dt))
     gait, rewards = GaitMetrics(env), RewardRates(env)
     steps = round(spec.duration_s / env.step_dt)
-    run_policy(env, checkpoint, steps, metrics, measures=(gait, rewards), graph=graph)
+    run_policy(env, checkpoint, steps, metrics, gait=gait, rewards=rewards, graph=graph)
     everyone = torch.ones(n, dtype=torch.bool, device=env.device)
     groups = [
         ({"vx": vx, "vy": vy, "wz": wz}, assignment == k) for k, (vx, vy, wz) in enumerate(spec.commands)

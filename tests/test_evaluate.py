@@ -52,6 +52,17 @@ def test_errors_follow_their_equations_after_the_warm_up():
     assert summary["fall_rate"] == 0.0
 
 
+def test_the_step_a_robot_falls_in_counts_for_its_rewards_not_its_tracking():
+    env = _env([[0.0, 0.0, 0.0]] * 2, [[0.0, 0.0, 0.0]] * 2, [[1.0, 0.0, 0.0]] * 2)
+    metrics = TrackingMetrics(env, warmup_steps=1)
+    _step(metrics, [False, False])  # the warm-up
+    assert metrics.stepped.tolist() == [False, False]
+    _step(metrics, [True, False])  # robot 0 falls: its termination penalty is this step's reward
+    assert metrics.stepped.tolist() == [True, True] and metrics.counted.tolist() == [False, True]
+    _step(metrics, [False, False])
+    assert metrics.stepped.tolist() == [False, True]  # fallen: nothing more counts
+
+
 def test_no_error_is_reported_when_every_robot_fell_in_the_warm_up():
     env = _env([[0.0, 0.0, 0.0]] * 2, [[0.0, 0.0, 0.0]] * 2, [[1.0, 0.0, 0.0]] * 2)
     metrics = TrackingMetrics(env, warmup_steps=5)
@@ -81,13 +92,13 @@ def test_the_reward_rates_sum_to_the_rewards_of_the_counted_steps():
     for _ in range(8):
         result = env.step(torch.randn(4, env.num_actions, generator=generator))
         metrics.add(result)
-        rates.add(metrics.counted)
-        total += result.reward * metrics.counted
+        rates.add(metrics.stepped)
+        total += result.reward * metrics.stepped
     envs = torch.tensor([True, True, False, True])
     summary = rates.summary(envs)
     assert list(summary) == env.rewards.names
     # Σ_i (rate_i · counted seconds) = Σ over the counted steps of r = Σ_i w_i f_i dt
-    seconds = float(metrics.samples[envs].sum()) * env.step_dt
+    seconds = float(rates.steps[envs].sum()) * env.step_dt
     assert seconds > 0 and math.isclose(
         sum(summary.values()) * seconds, float(total[envs].sum()), rel_tol=1e-5
     )

@@ -70,7 +70,9 @@ def categorical_projection(
 
 
 def lower_valued(probs: torch.Tensor, support: torch.Tensor) -> torch.Tensor:
-    """Per transition, the one of J distributions p_j [J, B, K] whose value Σ_k p_jk z_k is lowest: [B, K]."""
+    """Per transition, the one of J distributions p_j [J, B, K] whose value Σ_k p_jk z_k is lowest: [B, K].
+    Chosen before the projection (FastTD3 compares the projected ones); the two agree but where the
+    projection clips atoms at the support's ends."""
     lowest = (probs * support).sum(-1).argmin(0)  # [B]
     return probs.gather(0, lowest[None, :, None].expand(1, *probs.shape[1:])).squeeze(0)
 

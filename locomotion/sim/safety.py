@@ -8,8 +8,8 @@ applied at step k − 1 (q itself after a reset) and e = q − q*_prev its track
 
   Model of one step:  q_{k+1} = q* + T c + d.
     The joint reaches its target, carried on by its present velocity, the coast c = q̇. A joint
-    whose PD settles within the step (`deploy.settles_within`: from rest, on the joint's own inertia,
-    it reaches its target by T; g1's ankles, ωT ≈ 4, and no joint of go1, ωT ≤ 1.1) lands on its
+    whose PD settles within the step (`deploy.settles_within`: from rest it reaches its target by T;
+    g1's ankles, ωT 4.1 to 4.6, and no joint of go1, ωT ≤ 1.13, nor g1's others) lands on its
     target and rebounds rather than coasting on: with `one_way_coast` its coast counts only toward
     the limit it moves to, c = max(q̇, 0) for q_hi and min(q̇, 0) for q_lo. d is the part of the present
     error that pushes toward the limit considered (d = max(e, 0) for q_hi, min(e, 0) for q_lo): a

@@ -60,7 +60,8 @@ def test_each_constraint_by_hand():
     args = (np.array([0.0]), np.array([4.0]), np.array([0.0]))
     loose = Safety(True, 1.0, 0.5, 0.06, True)
     for target, expected in ((0.8, 0.68), (0.5, 0.5), (-0.9, -0.3)):
-        safe = safe_target(np.array([target]), safe_intervals(*args, NO_VELOCITY_LIMIT, KP, KD, loose, T))
+        intervals = safe_intervals(*args, NO_VELOCITY_LIMIT, KP, KD, loose, T, np.zeros(1))
+        safe = safe_target(np.array([target]), intervals)
         assert float(safe[0]) == pytest.approx(expected), target
 
 
@@ -121,7 +122,8 @@ def test_a_safe_target_is_never_changed_and_numpy_and_torch_agree():
     state = (q, rng.uniform(-15, 15, n), q + rng.uniform(-0.2, 0.2, n))
     limits = tuple(np.full(n, x[0]) for x in LIMITS)
     target = rng.uniform(-3, 3, n)
-    intervals = safe_intervals(*state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T)
+    settles = (rng.uniform(size=n) < 0.5).astype(float)  # half the joints coast one way
+    intervals = safe_intervals(*state, limits, np.full(n, 20.0), np.full(n, 1.0), SAFETY, T, settles)
     safe = safe_target(target, intervals)
     assert not np.array_equal(safe, target)  # it did change unsafe targets
     np.testing.assert_array_equal(safe_target(safe, intervals), safe)  # a safe target comes back, bit for bit
@@ -130,7 +132,10 @@ def test_a_safe_target_is_never_changed_and_numpy_and_torch_agree():
     np.testing.assert_array_equal(safe[inside], target[inside])  # inside every interval: unchanged
     assert (safe[~inside] != target[~inside]).all()  # outside one: moved
     tensors = [torch.as_tensor(x) for x in (target, *state)]
-    torch_intervals = safe_intervals(*tensors[1:], tuple(map(torch.as_tensor, limits)), 20.0, 1.0, SAFETY, T)
+    torch_limits = tuple(map(torch.as_tensor, limits))
+    torch_intervals = safe_intervals(
+        *tensors[1:], torch_limits, 20.0, 1.0, SAFETY, T, torch.as_tensor(settles)
+    )
     torch_safe = safe_target(tensors[0], torch_intervals)
     np.testing.assert_allclose(torch_safe.numpy(), safe, rtol=0, atol=1e-12)
 
