@@ -132,6 +132,13 @@ def test_a_schema_2_policy_json_reads_its_filter_without_a_braking_distance(go1_
     assert (safety.braking_time, safety.one_way_coast) == (0.06, True)
 
 
+def test_a_schema_3_policy_json_without_the_one_way_coast_is_one_line(go1_export, tmp_path):
+    # written by a development version between the braking time and the one-way coast
+    folder = _edited(go1_export, tmp_path, _set("safety.one_way_coast", KeyError))
+    with pytest.raises(deploy.DeployError, match=r"policy.json: missing field 'safety.one_way_coast'$"):
+        deploy.load_export(folder)
+
+
 def _set(path: str, value: Any) -> Callable[[dict], None]:
     def edit(raw: dict) -> None:
         *parents, leaf = path.split(".")

@@ -12,7 +12,14 @@ import pytest
 
 from locomotion.bar import Bar, parse_bar
 from locomotion.errors import UserInputError
-from locomotion.time_to_bar import evaluated_indices, every_kth, holds_after_first, over_seeds, to_bar
+from locomotion.time_to_bar import (
+    eval_curve,
+    evaluated_indices,
+    every_kth,
+    holds_after_first,
+    over_seeds,
+    to_bar,
+)
 
 
 def search(count: int, every: int, first_meeting: int | None) -> tuple[list[int], list[int]]:
@@ -157,3 +164,10 @@ def test_every_kth_checkpoint_and_the_last():
     assert every_kth(5, 2) == [0, 2, 4]
     assert every_kth(5, 3) == [0, 3, 4]
     assert every_kth(1, 4) == [0]
+
+
+def test_a_run_without_checkpoints_is_one_line(tmp_path):
+    (tmp_path / "config.json").write_text("{}")
+    (tmp_path / "metrics.csv").write_text("iteration,wall_time_s,tag,value\n")
+    with pytest.raises(UserInputError, match=r"holds no checkpoint \(model_\*\.pt\) to evaluate$"):
+        eval_curve(tmp_path, Bar(0.15, 0.2, 0.02))

@@ -53,9 +53,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--bar-every",
         type=positive,
-        default=1,
         help="with --bar, evaluate every K-th checkpoint (and the last), then the ones before the first "
-        "meeting it",
+        "meeting it (default: 1, every one)",
     )
     p.add_argument("--out", type=Path, help="report folder (default: ablations/<task>/<key>)")
     add_env_options(p, "envs per run (default: 4096 on CUDA, 64 on CPU)")
@@ -69,7 +68,7 @@ def run(args: argparse.Namespace) -> None:
     from locomotion.config import load_task
 
     key, values = parse_vary(args.vary)
-    if args.bar is None and args.bar_every != 1:
+    if args.bar is None and args.bar_every is not None:
         raise UserInputError(f"--bar-every {args.bar_every} is for --bar, which was not given")
     bar = parse_bar(args.bar) if args.bar is not None else None
     check_variants(args.task, tuple(args.overrides), key, values, args.algo)  # before the device's note
@@ -90,7 +89,7 @@ def run(args: argparse.Namespace) -> None:
         overrides=tuple(args.overrides),
         algo=args.algo,
         bar=bar,
-        bar_every=args.bar_every,
+        bar_every=args.bar_every or 1,
     )
     ablation.check_finished_runs()  # their settings hold the env count: so after the device
     # heavy: once the input is checked (locomotion/cli/__init__.py)

@@ -136,6 +136,11 @@ _BAD_INPUT = [
         _HEAVY,
     ),
     (
+        ["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--bar-every", "1"],
+        "--bar-every 1 is for --bar",
+        _HEAVY,
+    ),
+    (
         ["ablate", "go1-flat", "--vary", "sim.decimation=2,4", "--bar", "0.1,0.2,2"],
         "FALLS 2 must be in [0, 1]",
         _HEAVY,
