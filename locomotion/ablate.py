@@ -24,6 +24,7 @@ import numpy as np
 
 from locomotion.ablation import DONE, Ablation
 from locomotion.bar import Bar
+from locomotion.deploy import SAFETY_CONSTRAINTS
 from locomotion.errors import UserInputError
 from locomotion.evaluate import eval_env, evaluate, save_terrain_matrix, terrain_matrix
 from locomotion.figures import save_curves, save_heatmaps
@@ -123,6 +124,11 @@ def _curve(seeds: list[Metrics], tag: str) -> tuple[np.ndarray, np.ndarray, np.n
     return np.array(common), values.mean(axis=0), values.std(axis=0)
 
 
+def _over_training(seeds: list[Metrics], tag: str) -> list[float]:
+    """Each seed's mean of `tag` over its logged iterations (none where the run did not log it)."""
+    return [float(np.mean([v for *_, v in metrics[tag]])) for metrics in seeds if tag in metrics]
+
+
 def _mean_std(values: list[float]) -> str:
     return f"{np.mean(values):.3f} ± {np.std(values):.3f}"
 
@@ -160,7 +166,8 @@ def write_report(ablation: Ablation) -> Path:
         + ".",
         "",
         "Learning speed is the mean return over all iterations (the area under the learning curve); "
-        "the intervention rate is the share of joint targets the safety filter changed, over training.",
+        "the intervention rate is the share of joint targets the safety filter changed, over training, "
+        "and beside it the share outside each constraint's interval (a target may be outside several).",
         "",
     ]
     for title, name in figures:
@@ -175,6 +182,7 @@ def write_report(ablation: Ablation) -> Path:
         "final terrain level",
         "final top-two share",
         "intervention rate",
+        f"outside {' / '.join(SAFETY_CONSTRAINTS)}",
         *metric_names,
     ]
     lines += [
@@ -188,11 +196,12 @@ def write_report(ablation: Ablation) -> Path:
         final_return = [r[-1] for r in returns]
         speed = [float(np.mean(r)) for r in returns]
         levels, top_two = ([m[tag][-1][2] for m in ms if tag in m] for tag in CURRICULUM_TAGS)
-        rate = "Safety/intervention_rate"
-        interventions = [float(np.mean([v for *_, v in m[rate]])) for m in ms if rate in m]
+        interventions = _over_training(ms, "Safety/intervention_rate")
+        outside = [_over_training(ms, f"Safety/outside_{c}") for c in SAFETY_CONSTRAINTS]
         cells = [
             f"`{ablation.label(value)}`",
             *(_mean_std(x) if x else "-" for x in (final_return, speed, levels, top_two, interventions)),
+            " / ".join(f"{np.mean(x):.3f}" for x in outside) if all(outside) else "-",
         ]
         cells += [_mean_std([d["summary"][m] for d in done[value]]) for m in metric_names]
         lines.append("| " + " | ".join(cells) + " |")

@@ -1,6 +1,6 @@
-"""The ablation report's table: learning speed (the mean return over training) and the safety
-filter's intervention rate beside the final return and eval's tracking, from hand-made runs; a
-finished run of other settings is refused, not reused."""
+"""The ablation report's table: learning speed (the mean return over training), the safety filter's
+intervention rate and the share of targets outside each of its constraints beside the final return
+and eval's tracking, from hand-made runs; a finished run of other settings is refused, not reused."""
 
 from __future__ import annotations
 
@@ -39,28 +39,37 @@ def _write_run(
 
 def test_the_table_shows_learning_speed_and_intervention_rate(tmp_path):
     ablation = Ablation("go1-flat", "safety.enabled", ("true", "false"), 2, 3, None, tmp_path, "cpu", 8)
+    # the filter's runs: the share of targets outside each constraint, per seed
+    outside = [
+        {"velocity": [0.1, 0.1, 0.1], "position": [0.2, 0.4, 0.6], "effort": [0.0, 0.0, 0.3]},
+        {"velocity": [0.3, 0.3, 0.3], "position": [0.0, 0.0, 0.0], "effort": [0.1, 0.1, 0.1]},
+    ]
     for value, seeds in RUNS.items():
         for seed, (returns, rates) in enumerate(seeds):
-            _write_run(ablation.run_dir(value, seed), returns, rates, error=0.1 * (seed + 1))
+            logged = {f"Safety/outside_{c}": v for c, v in outside[seed].items()} if rates else None
+            _write_run(ablation.run_dir(value, seed), returns, rates, 0.1 * (seed + 1), logged)
     report = write_report(ablation).read_text()
     header, _, on, off = (line.rstrip(" |") for line in report.splitlines()[-4:])
-    assert header.split(" | ")[1:6] == [
+    assert header.split(" | ")[1:7] == [
         "final mean return",
         "learning speed",
         "final terrain level",
         "final top-two share",
         "intervention rate",
+        "outside velocity / position / effort",
     ]
-    # on: final returns 3, 5; speeds mean(1, 2, 3) = 2 and 4; rates mean(.2, .4, .6) = .4 and .1
-    assert on.split(" | ")[1:7] == [
+    # on: final returns 3, 5; speeds mean(1, 2, 3) = 2 and 4; rates mean(.2, .4, .6) = .4 and .1;
+    # outside: velocity mean(.1, .3), position mean(.4, 0), effort mean(.1, .1)
+    assert on.split(" | ")[1:8] == [
         "4.000 ± 1.000",
         "3.000 ± 1.000",
         "-",
         "-",
         "0.250 ± 0.150",
+        "0.200 / 0.200 / 0.100",
         "0.150 ± 0.050",
     ]
-    assert off.split(" | ")[1:7] == ["3.000 ± 1.000", "3.000 ± 1.000", "-", "-", "-", "0.150 ± 0.050"]
+    assert off.split(" | ")[1:8] == ["3.000 ± 1.000", "3.000 ± 1.000", "-", "-", "-", "-", "0.150 ± 0.050"]
 
 
 def test_the_table_shows_each_variants_final_curriculum_level_and_top_two_share(tmp_path):
