@@ -42,7 +42,7 @@ def test_the_table_shows_learning_speed_and_intervention_rate(tmp_path):
     # the filter's runs: the share of targets outside each constraint, per seed
     outside = [
         {"velocity": [0.1, 0.1, 0.1], "position": [0.2, 0.4, 0.6], "effort": [0.0, 0.0, 0.3]},
-        {"velocity": [0.3, 0.3, 0.3], "position": [0.0, 0.0, 0.0], "effort": [0.1, 0.1, 0.1]},
+        {"velocity": [0.3, 0.3, 0.3], "position": [0.2, 0.2, 0.2], "effort": [0.1, 0.1, 0.1]},
     ]
     for value, seeds in RUNS.items():
         for seed, (returns, rates) in enumerate(seeds):
@@ -59,14 +59,14 @@ def test_the_table_shows_learning_speed_and_intervention_rate(tmp_path):
         "outside velocity / position / effort",
     ]
     # on: final returns 3, 5; speeds mean(1, 2, 3) = 2 and 4; rates mean(.2, .4, .6) = .4 and .1;
-    # outside: velocity mean(.1, .3), position mean(.4, 0), effort mean(.1, .1)
+    # outside: velocity mean(.1, .3), position mean(.4, .2), effort mean(.1, .1), over training
     assert on.split(" | ")[1:8] == [
         "4.000 ± 1.000",
         "3.000 ± 1.000",
         "-",
         "-",
         "0.250 ± 0.150",
-        "0.200 / 0.200 / 0.100",
+        "0.200 / 0.300 / 0.100",
         "0.150 ± 0.050",
     ]
     assert off.split(" | ")[1:8] == ["3.000 ± 1.000", "3.000 ± 1.000", "-", "-", "-", "-", "0.150 ± 0.050"]
