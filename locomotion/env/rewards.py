@@ -73,6 +73,15 @@ def action_rate(env: LocomotionEnv) -> torch.Tensor:
 
 
 @register
+def safety_correction(env: LocomotionEnv) -> torch.Tensor:
+    """‖q*_safe − q*‖²: how far the safety filter moved the policy's PD targets this step (rad²), 0
+    with the filter off. Penalized, it tells the policy which of its targets were not applied."""
+    if env.safety is None:
+        return torch.zeros(env.num_envs, device=env.device)
+    return env.safety.correction.square().sum(dim=1)
+
+
+@register
 def joint_pos_limits(
     env: LocomotionEnv, *, soft_ratio: Annotated[float, Range(gt=0, le=1)] = 0.9
 ) -> torch.Tensor:

@@ -118,6 +118,7 @@ class SafetyFilter:
         settles = settles_within(joints.kp, joints.kd, inverse_inertia, policy_dt)  # from the nominal gains
         self._settles = torch.as_tensor(settles, dtype=torch.float32, device=device)
         self.applied = self._joint_pos().clone()  # q*_prev [N, nj]
+        self.correction = torch.zeros_like(self.applied)  # q*_safe − q* of the last call [N, nj]
         # Σ over steps of the share changed, the mean |Δq*|, and the share outside each constraint
         self._sums = torch.zeros(2 + len(SAFETY_CONSTRAINTS), device=device)
         self._steps = torch.zeros((), device=device)
@@ -135,7 +136,8 @@ class SafetyFilter:
         )
         safe = safe_target(targets, intervals)
         self.applied.copy_(safe)
-        change = (safe - targets).abs()
+        self.correction.copy_(safe - targets)
+        change = self.correction.abs()
         outside = [((targets < low) | (targets > high)).float().mean() for low, high in intervals.values()]
         self._sums += torch.stack([(change > 0).float().mean(), change.mean(), *outside])
         self._steps += 1

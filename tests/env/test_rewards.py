@@ -79,6 +79,14 @@ def test_penalties_are_squared_norms():
     torch.testing.assert_close(rewards.action_rate(env), torch.tensor([2.0, 0.25]))
 
 
+def test_the_safety_correction_is_the_squared_distance_the_filter_moved_the_targets():
+    env = crafted()
+    env.safety = SimpleNamespace(correction=torch.tensor([[0.1, -0.3], [0.0, 0.0]]))
+    torch.testing.assert_close(rewards.safety_correction(env), torch.tensor([0.1, 0.0]))
+    env.safety = None  # the filter off: nothing moved
+    torch.testing.assert_close(rewards.safety_correction(env), torch.zeros(2))
+
+
 def test_joint_limit_penalty_counts_distance_past_the_soft_limits():
     # Ranges [-1, 1] and [0, 2]; at soft_ratio 0.9 the soft limits are [-0.9, 0.9] and [0.1, 1.9].
     env = crafted(joint_pos=torch.tensor([[0.95, 0.0], [0.0, 1.0]]))

@@ -209,6 +209,10 @@ def test_the_log_says_which_constraint_each_target_was_outside():
     n = targets.numel()
     hip_top = q[:, 0] + 0.2 * (0.863 - q[:, 0])
     corrections = 2 * (0.35 - 0.301) + float(q[0, 0] + 0.25 - hip_top[0]) + float(q[1, 0] + 10.0 - hip_top[1])
+    moved = torch.zeros_like(targets)  # q*_safe − q*, which the safety_correction reward reads
+    moved[:, 1] = 0.301 - 0.35
+    moved[:, 0] = hip_top - q[:, 0] - torch.tensor([0.25, 10.0])
+    torch.testing.assert_close(env.safety.correction, moved, rtol=0, atol=2e-4)
     assert log == pytest.approx(
         {
             "Safety/intervention_rate": 4 / n,
