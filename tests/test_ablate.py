@@ -37,12 +37,12 @@ def _write_run(
     (run_dir / DONE).write_text(json.dumps(done))
 
 
-def test_the_table_shows_learning_speed_and_intervention_rate(tmp_path):
+def test_the_table_shows_learning_speed_intervention_rate_and_the_share_outside_each_constraint(tmp_path):
     ablation = Ablation("go1-flat", "safety.enabled", ("true", "false"), 2, 3, None, tmp_path, "cpu", 8)
     # the filter's runs: the share of targets outside each constraint, per seed
     outside = [
         {"velocity": [0.1, 0.1, 0.1], "position": [0.2, 0.4, 0.6], "effort": [0.0, 0.0, 0.3]},
-        {"velocity": [0.3, 0.3, 0.3], "position": [0.2, 0.2, 0.2], "effort": [0.1, 0.1, 0.1]},
+        {"velocity": [0.3, 0.3], "position": [0.2, 0.2], "effort": [0.1, 0.1]},  # one iteration fewer
     ]
     for value, seeds in RUNS.items():
         for seed, (returns, rates) in enumerate(seeds):
@@ -59,7 +59,8 @@ def test_the_table_shows_learning_speed_and_intervention_rate(tmp_path):
         "outside velocity / position / effort",
     ]
     # on: final returns 3, 5; speeds mean(1, 2, 3) = 2 and 4; rates mean(.2, .4, .6) = .4 and .1;
-    # outside: velocity mean(.1, .3), position mean(.4, .2), effort mean(.1, .1), over training
+    # outside: the mean over seeds of each seed's mean over training (not of all their iterations
+    # pooled): velocity mean(.1, .3), position mean(.4, .2), effort mean(.1, .1)
     assert on.split(" | ")[1:8] == [
         "4.000 ± 1.000",
         "3.000 ± 1.000",

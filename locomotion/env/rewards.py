@@ -75,7 +75,8 @@ def action_rate(env: LocomotionEnv) -> torch.Tensor:
 @register
 def safety_correction(env: LocomotionEnv) -> torch.Tensor:
     """‖q*_safe − q*‖²: how far the safety filter moved the policy's PD targets this step (rad²), 0
-    with the filter off. Penalized, it tells the policy which of its targets were not applied."""
+    with the filter off. Penalized, it charges the policy for how far the filter had to move its
+    targets."""
     if env.safety is None:
         return torch.zeros(env.num_envs, device=env.device)
     return env.safety.correction.square().sum(dim=1)

@@ -98,7 +98,8 @@ class SafetyFilter:
     """`safe_target` on every env's PD targets [N, nj], reading the joints' state and the per-world
     PD gains (randomized) from the simulator, with its interventions summed on the device.
 
-    Graph-safe: the targets it applied are kept in place, and nothing is read back until `log()`.
+    Graph-safe: the targets it applied and its corrections are kept in place, and nothing is read
+    back until `log()`.
     """
 
     def __init__(self, cfg: SafetyConfig, sim: BatchedSim, policy_dt: float):

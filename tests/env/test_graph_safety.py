@@ -21,9 +21,9 @@ STEPS = 60
 
 def busy(task_name: str):
     """The task with everything that happens now and then made to happen within a few steps
-    (`go1-flat+safety`: go1-flat with the safety filter on)."""
+    (`go1-flat+safety`: go1-flat with the safety filter on, and the reward on its corrections)."""
     name, _, safety = task_name.partition("+")
-    task = load_task(name, ("safety.enabled=true",) if safety else ())
+    task = load_task(name, ("safety.enabled=true", "rewards.safety_correction.weight=-1") if safety else ())
     commands = dataclasses.replace(
         task.commands,
         resample_s=(0.1, 0.3),

@@ -204,7 +204,9 @@ def test_the_log_says_which_constraint_each_target_was_outside():
     targets[1, 0] += 10.0  # env 1's FR hip: past all three; P's top q + 0.2 (0.863 − q) is the lowest
     targets[0, 0] += 0.25  # env 0's FR hip: past P's top (about q + 0.15), inside V and E
     env.safety.log()  # forget the steps before
+    buffer = env.safety.correction
     env.safety(targets)
+    assert env.safety.correction is buffer  # written in place, where a recorded graph reads it
     log = {name: float(value) for name, value in env.safety.log().items()}
     n = targets.numel()
     hip_top = q[:, 0] + 0.2 * (0.863 - q[:, 0])

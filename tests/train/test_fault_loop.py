@@ -21,7 +21,7 @@ from locomotion.train.checkpoint import checkpoints, load_checkpoint
 from tests.conftest import FAST_PPO, logged_iterations, start_cli, wait_until
 
 SETTINGS = ("--device", "cpu", "--num-envs", "4", *FAST_PPO, "--set", "algo.ppo.save_interval=2")
-FINAL = 12  # the iteration the run ends after
+FINAL = 12  # the iteration the run ends after, unless the kills came later
 
 
 def _row(offset: int) -> Callable[[Path, int, Path], bool]:
@@ -81,7 +81,8 @@ def test_a_run_killed_five_times_ends_as_an_uninterrupted_one(tmp_path, one_thre
             load_checkpoint(path)
     start = _start(run_dir)
     starts.append(start)
-    done = start_cli("train", "--resume", run_dir, "--iterations", FINAL + 1 - start, logs=tmp_path / "logs")
+    final = max(FINAL, start + 1)  # on a loaded machine the kills may land after iteration FINAL
+    done = start_cli("train", "--resume", run_dir, "--iterations", final + 1 - start, logs=tmp_path / "logs")
     assert done.wait(timeout=300) == 0, (tmp_path / "logs" / "stderr").read_text()
     assert f"iteration {start}" in (tmp_path / "logs" / "stdout").read_text()  # the counter went on
 
@@ -92,17 +93,17 @@ def test_a_run_killed_five_times_ends_as_an_uninterrupted_one(tmp_path, one_thre
         main(["train", "go1-flat", "--run-dir", str(reference), *SETTINGS, "--iterations", str(stops[0])])
         == 0
     )
-    for begin, end in zip(stops, [*stops[1:], FINAL + 1], strict=True):
+    for begin, end in zip(stops, [*stops[1:], final + 1], strict=True):
         assert (
             main(["train", "--resume", str(reference), *SETTINGS[:4], "--iterations", str(end - begin)]) == 0
         )
     capsys.readouterr()
 
     killed, clean = (
-        load_checkpoint(run_dir / f"model_{FINAL}.pt"),
-        load_checkpoint(reference / f"model_{FINAL}.pt"),
+        load_checkpoint(run_dir / f"model_{final}.pt"),
+        load_checkpoint(reference / f"model_{final}.pt"),
     )
-    assert killed["iter"] == clean["iter"] == FINAL
+    assert killed["iter"] == clean["iter"] == final
     for part in ("actor_state_dict", "critic_state_dict"):
         for name, tensor in clean[part].items():
             assert torch.equal(killed[part][name], tensor), (part, name)
@@ -116,7 +117,7 @@ def test_a_run_killed_five_times_ends_as_an_uninterrupted_one(tmp_path, one_thre
     for path in checkpoints(run_dir):
         load_checkpoint(path)
     assert not list(run_dir.glob(".*.tmp"))
-    assert logged_iterations(run_dir) == list(range(FINAL + 1))  # none missing, none twice
+    assert logged_iterations(run_dir) == list(range(final + 1))  # none missing, none twice
     events = EventAccumulator(str(run_dir))
     events.Reload()
-    assert [e.step for e in events.Scalars("Loss/value")] == list(range(FINAL + 1))
+    assert [e.step for e in events.Scalars("Loss/value")] == list(range(final + 1))
