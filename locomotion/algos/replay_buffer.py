@@ -56,7 +56,10 @@ class ReplayBuffer:
         self.terminated = torch.zeros(capacity, num_envs, dtype=torch.bool, device=device)
         self.truncated = torch.zeros_like(self.terminated)
         self.steps = 0  # steps added in all; the newest sits in slot (steps − 1) % capacity
-        self._slot = torch.zeros(1, dtype=torch.long, device=device)  # steps % capacity, on the device
+        # steps % capacity and min(steps, capacity), on the device: where `write` stores and what
+        # `sample` draws from, so that both can be replayed from CUDA graphs
+        self._slot = torch.zeros(1, dtype=torch.long, device=device)
+        self._held = torch.zeros(1, dtype=torch.long, device=device)
 
     @property
     def size(self) -> int:
@@ -79,7 +82,7 @@ class ReplayBuffer:
         """Store one step of every env: s_t (group -> [N, d]), a_t [N, |A|], r_t [N], and whether the
         step ended the episode by a termination or by a timeout ([N] bool each). It writes at a slot
         held on the device, so that it can be replayed from a CUDA graph, and leaves counting the
-        step (`steps += 1`) to the caller; `add` does both."""
+        step on the host (`steps += 1`) to the caller; `add` does both."""
         slot = self._slot
         for group, storage in self.obs.items():
             storage.index_copy_(0, slot, obs[group][None])
@@ -88,13 +91,18 @@ class ReplayBuffer:
         self.terminated.index_copy_(0, slot, terminated[None])
         self.truncated.index_copy_(0, slot, truncated[None])
         self._slot.copy_((slot + 1) % self.capacity)
+        self._held.copy_((self._held + 1).clamp(max=self.capacity))
 
     def sample(self, batch_size: int) -> Batch:
-        """`batch_size` transitions, uniform over the envs and over the steps that can start a window."""
+        """`batch_size` transitions, uniform over the envs and over the steps that can start a window.
+        It reads the buffer's fill from the device, so that a CUDA graph of it draws from every step
+        written since it was recorded."""
         assert self.size > self.n_step, "the caller waits for learning_starts > n_step steps"
-        # The newest n steps cannot start a window: their successors are not stored yet.
-        offsets = torch.randint(self.size - self.n_step, (batch_size,), device=self.device)
-        starts = (self.steps - self.size + offsets) % self.capacity
+        # The newest n steps cannot start a window: their successors are not stored yet. Of the
+        # m = held − n that can, the offset ⌊u m⌋, u ~ U[0, 1), counts from the oldest held step.
+        can_start = self._held - self.n_step
+        offsets = (torch.rand(batch_size, device=self.device) * can_start).long()
+        starts = (self._slot - self._held + offsets) % self.capacity
         envs = torch.randint(self.num_envs, (batch_size,), device=self.device)
         return self.gather(starts, envs)
 

@@ -7,6 +7,7 @@ import torch
 
 from locomotion.algos import sac, td3
 from locomotion.algos.replay_buffer import ReplayBuffer
+from tests.graph_replay import record
 
 GAMMA = 0.5
 
@@ -52,6 +53,22 @@ def test_a_buffer_not_yet_full_samples_only_the_steps_written():
     t = s % 100  # which would break these two-step windows: R = (t + 1) + γ (t + 2), s' = s + 2
     torch.testing.assert_close(batch.rewards, (t + 1) + GAMMA * (t + 2))
     torch.testing.assert_close(batch.next_obs["policy"][:, 0], s + 2)
+
+
+def test_a_recorded_sample_draws_from_the_steps_written_since():
+    """A CUDA graph of `sample` (emulated, tests/graph_replay.py) reads the buffer's fill from the
+    device: replayed after more steps, and after the ring wrapped, it draws from what it holds then."""
+    buffer = _buffer(capacity=4)
+    for t in range(2):
+        _add(buffer, t)
+    recording, batch = record(lambda: buffer.sample(256))
+    assert set((batch.obs["policy"][:, 0] % 100).tolist()) == {0.0}  # step 1's successor is not stored
+    for t in range(2, 6):
+        _add(buffer, t)  # holds steps 2 to 5 now
+    recording.replay()
+    s = batch.obs["policy"][:, 0]
+    assert set((s % 100).tolist()) == {2.0, 3.0, 4.0}
+    torch.testing.assert_close(batch.next_obs["policy"][:, 0], s + 1)
 
 
 def test_n_step_returns_stop_at_the_first_done():
