@@ -252,6 +252,9 @@ class OffPolicyConfig:
     obs_normalization: bool = True  # running mean/variance of the actor's and the critics' inputs
     bf16: bool = False  # bfloat16 autocast of the losses' forward passes
     compile: bool = False  # torch.compile the losses (slow to start; for long GPU runs)
+    # on CUDA, replay each gradient update from CUDA graphs, as the collection's steps are (--eager:
+    # neither); off by default until it has run on a GPU
+    update_graph: bool = False
     save_interval: Annotated[int, AT_LEAST_ONE] = 100  # iterations between checkpoints
 
 

@@ -45,8 +45,9 @@ class Recording:
         self.ops: list[Callable[[], None]] = []
 
     def replay(self) -> None:
-        for op in self.ops:
-            op()
+        with torch.no_grad():  # the kernels alone, backward passes among them: no autograd graph
+            for op in self.ops:
+                op()
 
 
 def _tensors(tree: Any) -> list[torch.Tensor]:

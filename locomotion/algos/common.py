@@ -1,6 +1,6 @@
 """What SAC, TD3 and DDPG share: networks, the observation normalizer, the Polyak update, the policy
 that play and export run, and the skeleton of an update (critics, targets, optimizers, autocast,
-compile, checkpoint state)."""
+compile, checkpoint state); and, with PPO, the optimizers' settings that CUDA graphs need."""
 
 from __future__ import annotations
 
@@ -66,6 +66,18 @@ def polyak_update(online: nn.Module, target: nn.Module, tau: float) -> None:
     torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
     for target_buffer, buffer in zip(target.buffers(), online.buffers(), strict=True):
         target_buffer.copy_(buffer)
+
+
+def replayable(optimizer: torch.optim.Optimizer, device: str) -> None:
+    """On CUDA, make an Adam or AdamW fused (a few kernels per step) and capturable (its step count on
+    the device, so that a CUDA graph can replay its step); elsewhere, neither. For an optimizer that
+    loaded a state, which brings the settings of the device it was saved on."""
+    on_cuda = device.startswith("cuda")
+    for group in optimizer.param_groups:
+        group.update(fused=on_cuda, capturable=on_cuda)
+    if on_cuda:
+        for state in optimizer.state.values():
+            state["step"] = state["step"].to(device, torch.float32)
 
 
 def frozen_copy(module: nn.Module) -> nn.Module:
@@ -200,19 +212,28 @@ class OffPolicyAlgorithm:
         critic = Critics(cfg, obs_dims[critic_group], num_actions, num_critics, critic_atoms)
         self.critic = critic.to(device)
         self.critic_target = frozen_copy(self.critic)
-        self.actor_optimizer = self._adamw(self.actor, cfg.actor_learning_rate)
-        self.critic_optimizer = self._adamw(self.critic, cfg.critic_learning_rate)
+        adamw, decay = torch.optim.AdamW, cfg.weight_decay
+        self.actor_optimizer = self.make_optimizer(adamw, self.actor, cfg.actor_learning_rate, decay)
+        self.critic_optimizer = self.make_optimizer(adamw, self.critic, cfg.critic_learning_rate, decay)
         self.updates = 0  # critic updates so far
-        if cfg.compile:  # the losses; backward passes and optimizer steps stay eager
+        if cfg.compile:  # the losses only: backward passes and optimizer steps are not compiled
             for name in ("compute_critic_loss", "compute_actor_loss"):
                 setattr(self, name, torch.compile(getattr(self, name)))
 
-    def _adamw(self, module: nn.Module, lr: float) -> torch.optim.Optimizer:
-        return torch.optim.AdamW(module.parameters(), lr=lr, weight_decay=self.cfg.weight_decay)
+    def make_optimizer(
+        self, kind: type[torch.optim.Adam], module: nn.Module, lr: float, weight_decay: float = 0.0
+    ) -> torch.optim.Optimizer:
+        """An Adam (or AdamW, its subclass) over `module`; on CUDA fused and capturable (see
+        `replayable`)."""
+        on_cuda = self.device.startswith("cuda")
+        params = module.parameters()
+        return kind(params, lr=lr, weight_decay=weight_decay, fused=on_cuda, capturable=on_cuda)
 
     def autocast(self) -> torch.autocast:
-        """bfloat16 autocast of the networks' forward passes, when `bf16` is on."""
-        return torch.autocast(torch.device(self.device).type, torch.bfloat16, enabled=self.cfg.bf16)
+        """bfloat16 autocast of the networks' forward passes, when `bf16` is on. Without its cache of
+        cast weights, which a CUDA graph of the update could not keep."""
+        device = torch.device(self.device).type
+        return torch.autocast(device, torch.bfloat16, enabled=self.cfg.bf16, cache_enabled=False)
 
     @torch.no_grad()
     def observe(self, obs: TensorDict) -> None:
@@ -248,9 +269,19 @@ class OffPolicyAlgorithm:
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         """One gradient update; returns its losses and statistics (0-d tensors, namespaced keys)."""
-        losses = {"Loss/critic": self.optimize(self.critic_optimizer, self.compute_critic_loss(batch))}
+        return self.update_step(batch, with_actor=self.count_update())
+
+    def count_update(self) -> bool:
+        """Count one more gradient update; whether it is one that steps the actor and the targets
+        (every `policy_delay`-th)."""
         self.updates += 1
-        if self.updates % self.policy_delay == 0:
+        return self.updates % self.policy_delay == 0
+
+    def update_step(self, batch: Batch, with_actor: bool) -> dict[str, torch.Tensor]:
+        """A critic step and, `with_actor`, the actor step and the Polyak update of the targets: one
+        update without its counting, so that each of the two kinds can replay from a CUDA graph."""
+        losses = {"Loss/critic": self.optimize(self.critic_optimizer, self.compute_critic_loss(batch))}
+        if with_actor:
             losses |= self.actor_step(batch)
             for online, target in self.targets():
                 polyak_update(online, target, self.cfg.tau)
@@ -261,10 +292,11 @@ class OffPolicyAlgorithm:
         clipped when `max_grad_norm` > 0.
 
         Gradients flow into the optimizer's parameters only: the actor's loss runs through the
-        critic, whose weight gradients that step would otherwise compute and discard.
+        critic, whose weight gradients that step would otherwise compute and discard. They are zeroed
+        in place, not freed, so that both CUDA graphs of an update (`update_step`) use the same ones.
         """
         params = [p for group in optimizer.param_groups for p in group["params"]]
-        optimizer.zero_grad(set_to_none=True)
+        optimizer.zero_grad(set_to_none=False)
         loss.backward(inputs=params)
         average_gradients(params)  # across ranks, when distributed: every rank takes the same step
         if self.cfg.max_grad_norm > 0:
@@ -299,4 +331,6 @@ class OffPolicyAlgorithm:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         for name, part in self.checkpointed().items():
             part.load_state_dict(state[f"{name}_state_dict"])
+            if isinstance(part, torch.optim.Optimizer):  # a checkpoint's settings are another device's
+                replayable(part, self.device)
         self.updates = state["updates"]

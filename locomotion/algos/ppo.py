@@ -16,6 +16,7 @@ from tensordict import TensorDict
 from torch import nn
 
 from locomotion import distributed
+from locomotion.algos.common import replayable
 from locomotion.config import PPOConfig, TaskConfig
 from locomotion.errors import UserInputError
 
@@ -290,12 +291,9 @@ class PPO(rsl_rl.algorithms.PPO):
         resumed = super().load(loaded_dict, load_cfg, strict)
         self.learning_rate = float(self.learning_rate)
         self._lr.fill_(self.learning_rate)
-        on_cuda = self.device.startswith("cuda")
         for group in self.optimizer.param_groups:  # a checkpoint's settings would undo ours
-            group.update(lr=self._lr, fused=on_cuda, capturable=on_cuda)
-        if on_cuda:  # a capturable Adam counts its steps on the device
-            for state in self.optimizer.state.values():
-                state["step"] = state["step"].to(self.device, torch.float32)
+            group["lr"] = self._lr
+        replayable(self.optimizer, self.device)
         return resumed
 
     def _buffer_owners(self) -> list[nn.Module]:

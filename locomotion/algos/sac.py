@@ -85,8 +85,8 @@ class SAC(OffPolicyAlgorithm):
         super().__init__(cfg, obs_dims, num_actions, num_envs, critic_group, device)
         self.log_std_range = cfg.log_std_range
         self.temperature = Temperature(cfg.init_temperature).to(device)
-        self.temperature_optimizer = torch.optim.Adam(
-            self.temperature.parameters(), lr=cfg.temperature_learning_rate
+        self.temperature_optimizer = self.make_optimizer(
+            torch.optim.Adam, self.temperature, cfg.temperature_learning_rate
         )
         # H̄ = −|A|, for the actions as scaled to ±action_bound (log π includes log bound), as CleanRL
         # does: with bound 2 that is −|A|(1 + log 2) in the unit box's terms, so less exploration

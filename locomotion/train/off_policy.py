@@ -9,6 +9,7 @@ buffer is not checkpointed: a resumed run refills `learning_starts` steps before
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Mapping
@@ -60,7 +61,9 @@ class OffPolicyRunner:
     """SAC, TD3 or DDPG on `env`, with what `train` uses of the on-policy runner: `restore` and `learn`.
 
     Each env step of the collection (explore, env step, store) replays from CUDA graphs, like
-    PPO's; what it logs adds up on the device until the iteration ends.
+    PPO's, and so does each gradient update (batch, critic step, and every `policy_delay`-th the
+    actor step and targets) when `update_graph` is on; what they log adds up on the device until the
+    iteration ends.
     """
 
     def __init__(
@@ -100,6 +103,18 @@ class OffPolicyRunner:
         self.obs = env.obs.clone()  # the actor's input, written in place every step
         self.reset = torch.ones(env.num_envs, dtype=torch.bool, device=env.device)  # new episodes
         self.collect_step = CapturedStep(self._collect_step, env.device, [env.generator], enabled=graph)
+        # one recording per kind of update, with the actor step or without (NCCL's collectives inside
+        # a capture are untested here: updates across GPUs stay eager)
+        replay_updates = graph and self.cfg.update_graph and not ranks().distributed
+        self.update_steps = {
+            with_actor: CapturedStep(
+                functools.partial(self._update_step, with_actor),
+                env.device,
+                enabled=replay_updates,
+                remedy=f"start the run with --set algo.{algo}.update_graph=false, or run it with --eager",
+            )
+            for with_actor in (False, True)
+        }
         init_process_group(env.device)
         self.current_learning_iteration = 0
         self._last_print = -math.inf
@@ -114,6 +129,10 @@ class OffPolicyRunner:
         self.episodes.step(result.reward, done)
         self.obs.update_(result.obs)
         self.reset.copy_(done)
+
+    def _update_step(self, with_actor: bool) -> dict[str, torch.Tensor]:
+        """Draw a batch and take one update's steps (`OffPolicyAlgorithm.update_step`)."""
+        return self.algo.update_step(self.buffer.sample(self.cfg.batch_size), with_actor)
 
     def restore(self, checkpoint: dict[str, Any], path: Path) -> None:
         """Continue after the checkpoint's iteration with its networks, targets, optimizers,
@@ -186,7 +205,7 @@ class OffPolicyRunner:
         learning = self.buffer.size >= cfg.learning_starts
         updates = cfg.steps_per_iteration * cfg.updates_per_step if learning else 0
         for _ in range(updates):
-            logs.add(algo.update(self.buffer.sample(cfg.batch_size)))
+            logs.add(self.update_steps[algo.count_update()]())
         learned = device_clock(env.device)
 
         scalars = logs.result() | env.read_log() | self.episodes.read()

@@ -4,6 +4,7 @@ networks' device and the play actor."""
 from __future__ import annotations
 
 import copy
+import functools
 import math
 
 import pytest
@@ -20,7 +21,9 @@ from locomotion.algos.common import (
     mlp,
     polyak_update,
 )
+from locomotion.algos.replay_buffer import ReplayBuffer
 from locomotion.config import SACConfig, TD3Config
+from locomotion.sim.capture import CapturedStep
 from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
 
 
@@ -266,3 +269,90 @@ def test_play_loads_the_trained_actor_whole(name, batch):
         torch.testing.assert_close(play(batch.obs), algo.actor(obs), rtol=0, atol=0)
     with pytest.raises(RuntimeError, match="Missing key"):
         type(algo).play_actor(None, config, batch.obs, NUM_ACTIONS, {})
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_a_state_saved_on_cuda_loads_with_the_settings_of_the_device_it_resumes_on(name, batch):
+    """A CUDA run saves fused, capturable optimizers (their step counts on the device); resumed on the
+    CPU they step as the CPU's, and the other way round (tests below) as CUDA's."""
+    config = CONFIGS[name](**TINY)
+    saved = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    saved.update(batch)
+    state = saved.state_dict()
+    for key in [k for k in state if k.endswith("optimizer_state_dict")]:
+        for group in state[key]["param_groups"]:
+            group.update(fused=True, capturable=True)
+    resumed = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    resumed.load_state_dict(state)
+    resumed.update(batch)  # a capturable step would refuse parameters on the CPU
+    optimizers = [part for part in resumed.checkpointed().values() if isinstance(part, torch.optim.Optimizer)]
+    assert len(optimizers) == (3 if name == "sac" else 2)
+    assert all(not group["fused"] and not group["capturable"] for o in optimizers for group in o.param_groups)
+
+
+OFF_POLICY_ON_GPU = {
+    "sac": SACConfig(**TINY),
+    "td3": TD3Config(**TINY),
+    "td3-c51": TD3Config(**TINY, distributional=True),
+    "td3-bf16": TD3Config(**TINY, bf16=True),  # autocast, without its cache of cast weights
+    "ddpg": TD3Config(**TINY, twin_critics=False, target_policy_smoothing=False, policy_delay=1),
+}
+
+
+def updates_on_gpu(name: str, graph: bool) -> tuple[list[dict[str, float]], list[torch.Tensor]]:
+    """13 updates of `name` on CUDA, each kind's from a CUDA graph after its warm-ups if `graph`, the
+    last one under `set_sync_debug_mode("error")`; a step of data is added before each. Their losses
+    and the networks' weights after 12; then a CPU-saved state is loaded and checked."""
+    config = OFF_POLICY_ON_GPU[name]
+    implementation = ALGORITHMS["sac" if name == "sac" else "td3"].load()
+    torch.manual_seed(0)
+    algo = implementation(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cuda")
+    buffer = ReplayBuffer(32, 4, OBS_DIMS, NUM_ACTIONS, 1, 0.9, "cuda")
+    data = torch.Generator(device="cuda").manual_seed(1)
+
+    def add_step() -> None:
+        obs = {group: torch.randn(4, d, device="cuda", generator=data) for group, d in OBS_DIMS.items()}
+        actions = torch.rand(4, NUM_ACTIONS, device="cuda", generator=data) * 2 - 1
+        rewards = torch.randn(4, device="cuda", generator=data)
+        falls = torch.rand(4, device="cuda", generator=data) < 0.1
+        buffer.add(obs, actions, rewards, falls, torch.zeros_like(falls))
+
+    def update(with_actor: bool) -> dict[str, torch.Tensor]:
+        return algo.update_step(buffer.sample(config.batch_size), with_actor)
+
+    steps = {
+        kind: CapturedStep(functools.partial(update, kind), "cuda", enabled=graph) for kind in (False, True)
+    }
+    for _ in range(3):
+        add_step()
+    losses = []
+    for _ in range(12):  # TD3: each kind 2 warm-ups, its recorded update, 3 replays
+        add_step()
+        losses.append({key: float(value) for key, value in steps[algo.count_update()]().items()})
+    kinds = (False, True) if algo.policy_delay == 2 else (True,)
+    assert all(steps[kind].captured == graph for kind in kinds)
+    weights = [p.detach().clone() for module in algo.checkpointed_modules() for p in module.parameters()]
+    torch.cuda.set_sync_debug_mode("error")  # an update, eager or replayed, reads nothing back
+    try:
+        steps[algo.count_update()]()
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
+    algo.load_state_dict(implementation(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu").state_dict())
+    for part in algo.checkpointed().values():
+        if isinstance(part, torch.optim.Optimizer):
+            assert all(group["fused"] and group["capturable"] for group in part.param_groups)
+    return losses, weights
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graphs need a GPU")
+@pytest.mark.parametrize("name", list(OFF_POLICY_ON_GPU))
+def test_updates_replayed_from_cuda_graphs_equal_eager_ones_and_never_wait_for_the_gpu(name):
+    """Each kind of update (TD3's critic step alone, and with the actor step and targets) records once
+    and replays, drawing its batches from a buffer that fills between updates; a state saved on the
+    CPU resumes with fused, capturable optimizers."""
+    eager_losses, eager_weights = updates_on_gpu(name, graph=False)
+    losses, weights = updates_on_gpu(name, graph=True)
+    for ours, eager in zip(losses, eager_losses, strict=True):
+        assert ours == pytest.approx(eager, rel=1e-5, abs=1e-6)
+    for ours, eager in zip(weights, eager_weights, strict=True):
+        torch.testing.assert_close(ours, eager)

@@ -1,17 +1,19 @@
 """The training loops' collection steps, replayed as a CUDA graph replays them (emulated on the CPU,
 see tests/graph_replay.py), collect exactly what eager collection collects, through updates of the
-networks and their observation normalizers between rollouts; on a GPU, PPO's loop trains through
-its own recorded steps."""
+networks and their observation normalizers between rollouts, and the off-policy updates replayed so
+learn exactly what eager ones learn; on a GPU, PPO's loop trains through its own recorded steps."""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 
 import pytest
 import torch
 
 import locomotion.train.off_policy
 import locomotion.train.on_policy
+from locomotion.algos.common import OffPolicyAlgorithm
 from locomotion.config import load_task
 from locomotion.env.env import LocomotionEnv
 from locomotion.train.checkpoint import checkpoint_meta
@@ -64,25 +66,59 @@ def test_ppo_rollouts_replayed_from_a_graph_equal_eager_ones(tmp_path, monkeypat
     assert replayed_log == eager_log
 
 
-def td3_iterations(tmp_path, graph: bool) -> tuple[list[dict[str, float]], torch.Tensor]:
-    """Four TD3 iterations (collection, then updates): their logged scalars and the last actor layer."""
+@pytest.fixture
+def capturable_adam_on_the_cpu(monkeypatch):
+    """The off-policy algorithms' Adam and AdamW as on CUDA: capturable, their step counts tensors
+    that no host reads (the CPU's own Adam reads its step on the host, which no graph may hold)."""
+    adam = importlib.import_module("torch.optim.adam")  # the module, which torch.optim.adam is not
+    monkeypatch.setattr(adam, "_get_capturable_supported_devices", lambda *_: ["cpu"])
+    make = OffPolicyAlgorithm.make_optimizer
+
+    def capturable(self, *args):
+        optimizer = make(self, *args)
+        for group in optimizer.param_groups:
+            group["capturable"] = True
+        return optimizer
+
+    monkeypatch.setattr(OffPolicyAlgorithm, "make_optimizer", capturable)
+
+
+def off_policy_iterations(tmp_path, algo: str, settings: tuple[str, ...], graph: bool):
+    """Four iterations of `algo` (collection, then 4 updates), their steps replayed as CUDA graphs
+    would be when `graph` is on: their logged scalars, and the networks' weights after them."""
     torch.manual_seed(0)
-    env = LocomotionEnv(load_task("go1-flat", small("td3")), NUM_ENVS, device="cpu", seed=3)
-    runner = OffPolicyRunner(env, "td3", tmp_path, None, checkpoint_meta(env, "td3"), graph=graph)
+    task = load_task("go1-flat", (*small(algo), f"algo.{algo}.update_graph=true", *settings))
+    env = LocomotionEnv(task, NUM_ENVS, device="cpu", seed=3)
+    runner = OffPolicyRunner(env, algo, tmp_path, None, checkpoint_meta(env, algo), graph=graph)
     logs = [runner._iteration(it, writer=None) for it in range(4)]
     assert runner.collect_step.captured == graph
+    # TD3 alternates updates without and with the actor step; DDPG and SAC step it every update
+    kinds = (False, True) if runner.algo.policy_delay == 2 else (True,)
+    assert all(runner.update_steps[with_actor].captured == graph for with_actor in kinds)
     for log in logs:  # the timings differ from run to run
         for key in [k for k in log if k.startswith("Perf/") and k != "Perf/nan_resets"]:
             del log[key]
-    return logs, runner.algo.actor.net[-1].weight.detach().clone()
+    weights = {name: p.detach().clone() for name, p in runner.algo.actor.named_parameters()}
+    return logs, weights | {
+        f"critic.{n}": p.detach().clone() for n, p in runner.algo.critic.named_parameters()
+    }
 
 
-def test_td3_collection_replayed_from_a_graph_equals_eager_collection(tmp_path, monkeypatch):
-    eager_logs, eager_weights = td3_iterations(tmp_path / "eager", graph=False)
+@pytest.mark.parametrize(
+    ("algo", "settings"),
+    [("td3", ()), ("td3", ("algo.td3.distributional=true",)), ("ddpg", ()), ("sac", ())],
+    ids=["td3", "td3-c51", "ddpg", "sac"],
+)
+def test_off_policy_collection_and_updates_replayed_from_graphs_equal_eager_ones(
+    algo, settings, tmp_path, monkeypatch, capturable_adam_on_the_cpu
+):
+    """Replays from iteration 1 on, while the replay buffer fills: each replayed batch is drawn from
+    every step written since, the actor steps every `policy_delay`-th update, the targets follow."""
+    eager_logs, eager_weights = off_policy_iterations(tmp_path / "eager", algo, settings, graph=False)
     monkeypatch.setattr(locomotion.train.off_policy, "CapturedStep", EmulatedStep)
-    replayed_logs, replayed_weights = td3_iterations(tmp_path / "replayed", graph=True)
+    replayed_logs, replayed_weights = off_policy_iterations(tmp_path / "replayed", algo, settings, graph=True)
     assert replayed_logs == eager_logs
-    assert "Loss/critic" in eager_logs[-1]  # the buffer filled and the learner updated from it
+    assert "Loss/critic" in eager_logs[-1] and "Loss/actor" in eager_logs[-1]
     torch.testing.assert_close(replayed_weights, eager_weights, rtol=0, atol=0)
 
 

@@ -19,6 +19,7 @@ from tensordict import TensorDict
 
 from locomotion.config import load_task
 from locomotion.deploy import read_spec
+from locomotion.distributed import Ranks
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import LearnerDiverged, UserInputError
 from locomotion.policy import build_actor
@@ -314,6 +315,45 @@ def test_updates_start_once_the_buffer_holds_learning_starts_steps(td3_env, tmp_
     runner = td3_runner(td3_env, tmp_path / "at", learning_starts=4)
     runner.learn(1)  # 4 of 4: it learns
     assert runner.algo.updates == 4
+
+
+@pytest.mark.parametrize(
+    ("graph", "update_graph", "world_size", "replayed"),
+    [(True, True, 1, True), (True, False, 1, False), (False, True, 1, False), (True, True, 2, False)],
+)
+def test_updates_replay_from_graphs_of_each_kind_unless_the_task_or_gpus_say_not(
+    graph, update_graph, world_size, replayed, td3_env, tmp_path, monkeypatch
+):
+    """TD3's updates alternate between its two recorded kinds: the critic step alone, and with the
+    actor step and targets every `policy_delay` = 2nd update."""
+    made, called = {}, []
+
+    class Step:
+        def __init__(self, fn, device, generators=(), enabled=True, remedy=""):
+            self.fn, self.enabled, self.remedy = fn, enabled, remedy
+            made.setdefault("collect" if generators else "updates", []).append(self)
+
+        def __call__(self):
+            called.append(self)
+            return self.fn()
+
+    monkeypatch.setattr(off_policy, "CapturedStep", Step)
+    monkeypatch.setattr(off_policy, "ranks", lambda: Ranks(world_size=world_size))
+    monkeypatch.setattr(off_policy, "init_process_group", lambda device: None)
+    settings = dataclasses.replace(td3_env.cfg.algo.td3, update_graph=update_graph)
+    algo = dataclasses.replace(td3_env.cfg.algo, td3=settings)
+    monkeypatch.setattr(td3_env, "cfg", dataclasses.replace(td3_env.cfg, algo=algo))
+    runner = OffPolicyRunner(td3_env, "td3", tmp_path, None, checkpoint_meta(td3_env, "td3"), graph=graph)
+    (collect,) = made["collect"]
+    assert runner.collect_step is collect and collect.enabled is graph
+    assert [runner.update_steps[False], runner.update_steps[True]] == made["updates"]
+    for step in made["updates"]:
+        assert step.enabled is replayed
+        assert step.remedy == "start the run with --set algo.td3.update_graph=false, or run it with --eager"
+    runner._iteration(0, writer=None)
+    updates = [step for step in called if step is not collect]
+    assert updates == [runner.update_steps[False], runner.update_steps[True]] * 2
+    assert runner.algo.updates == UPDATES_PER_ITERATION
 
 
 def test_episodes_that_end_are_logged(td3_env, tmp_path):
