@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import shutil
 from pathlib import Path
 from typing import Any
@@ -130,7 +131,13 @@ def _over_training(seeds: list[Metrics], tag: str) -> list[float]:
 
 
 def _mean_std(values: list[float]) -> str:
-    return f"{np.mean(values):.3f} ± {np.std(values):.3f}"
+    """Mean ± std over the seeds where the value is defined (a mean over no samples is NaN: e.g. air
+    time for a policy that never lifts a foot), saying how many those are when not all."""
+    defined = [v for v in values if math.isfinite(v)]
+    if not defined:
+        return "-"
+    seeds = "" if len(defined) == len(values) else f" ({len(defined)} of {len(values)} seeds)"
+    return f"{np.mean(defined):.3f} ± {np.std(defined):.3f}{seeds}"
 
 
 def write_report(ablation: Ablation) -> Path:

@@ -777,11 +777,18 @@ def format_table(title: str, rows: Sequence[tuple[str, dict[str, float]]]) -> st
         f"{'falls':>6}  {'episode s':>9}  {'distance m':>10}",
     ]
     for label, r in rows:
+        errors = f"{number_cell(r['lin_vel_error'], 15, 3)}  {number_cell(r['yaw_rate_error'], 13, 3)}"
         lines.append(
-            f"{label:>24}  {r['lin_vel_error']:15.3f}  {r['yaw_rate_error']:13.3f}  "
-            f"{100 * r['fall_rate']:5.1f}%  {r['mean_episode_length_s']:9.2f}  {r['distance_m']:10.2f}"
+            f"{label:>24}  {errors}  {100 * r['fall_rate']:5.1f}%  {r['mean_episode_length_s']:9.2f}  "
+            f"{r['distance_m']:10.2f}"
         )
     return "\n".join(lines)
+
+
+def number_cell(value: float, width: int, decimals: int) -> str:
+    """`value` to `decimals` places in `width` columns, or "-" where it is undefined (NaN: a mean over
+    no samples, e.g. tracking errors when every robot fell before the warm-up ended)."""
+    return f"{value:{width}.{decimals}f}" if math.isfinite(value) else f"{'-':>{width}}"
 
 
 def command_label(command: Sequence[float]) -> str:

@@ -15,7 +15,7 @@ from typing import Any
 import torch
 
 from locomotion.config import TaskConfig, TerrainConfig, check_terrain_grid, eval_num_envs, for_play
-from locomotion.deploy import command_label, format_table
+from locomotion.deploy import command_label, format_table, number_cell
 from locomotion.env.env import LocomotionEnv, StepResult
 from locomotion.figures import save_heatmaps
 from locomotion.gait import GaitMetrics
@@ -207,10 +207,7 @@ def format_report(report: EvalReport) -> str:
     rows.append(("all", report.overall))
     gait = [f"{'gait (vx, vy, wz)':>24}  " + "  ".join(header for _, header, _ in GAIT_COLUMNS)]
     for label, r in rows:
-        cells = [
-            f"{r[key]:{len(header)}.{decimals}f}" if math.isfinite(r[key]) else f"{'-':>{len(header)}}"
-            for key, header, decimals in GAIT_COLUMNS
-        ]
+        cells = [number_cell(r[key], len(header), decimals) for key, header, decimals in GAIT_COLUMNS]
         gait.append(f"{label:>24}  " + "  ".join(cells))
     labels = [label for label, _ in rows]
     rewards = [f"{'reward /s':>24}  " + "  ".join(f"{label:>18}" for label in labels)]

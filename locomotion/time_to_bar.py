@@ -17,6 +17,7 @@ from typing import Any
 
 from locomotion.bar import Bar
 from locomotion.config import read_config
+from locomotion.deploy import number_cell
 from locomotion.errors import UserInputError
 from locomotion.evaluate import eval_env, evaluate
 from locomotion.train.checkpoint import checkpoints as run_checkpoints
@@ -89,9 +90,10 @@ def eval_curve(run_dir: Path, bar: Bar, every: int = 1, device: str | None = Non
         }
         row["bar"] = bar.met(m)
         rows[index] = row
+        errors = f"{number_cell(m['lin_vel_error'], 8, 3)} {number_cell(m['yaw_rate_error'], 9, 3)}"
         print(
-            f"{iteration:6d} {row['minutes']:6.2f} {m['lin_vel_error']:8.3f} {m['yaw_rate_error']:9.3f} "
-            f"{100 * m['fall_rate']:5.1f}%  {'met' if row['bar'] else '-'}",
+            f"{iteration:6d} {row['minutes']:6.2f} {errors} {100 * m['fall_rate']:5.1f}%  "
+            f"{'met' if row['bar'] else '-'}",
             flush=True,
         )
         return row["bar"]

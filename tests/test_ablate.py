@@ -73,6 +73,19 @@ def test_the_table_shows_learning_speed_intervention_rate_and_the_share_outside_
     assert off.split(" | ")[1:8] == ["3.000 ± 1.000", "3.000 ± 1.000", "-", "-", "-", "-", "0.150 ± 0.050"]
 
 
+def test_an_eval_figure_a_seed_lacks_is_averaged_over_the_seeds_that_have_it(tmp_path):
+    """eval gives NaN for a mean over no samples (tracking errors when every robot fell before the
+    warm-up ended): the table averages the other seeds and says how many, or shows a dash."""
+    ablation = Ablation("go1-flat", "safety.enabled", ("true", "false"), 2, 3, None, tmp_path, "cpu", 8)
+    errors = {"true": [float("nan"), 0.3], "false": [float("nan"), float("nan")]}
+    for value, seeds in RUNS.items():
+        for seed, (returns, rates) in enumerate(seeds):
+            _write_run(ablation.run_dir(value, seed), returns, rates, errors[value][seed])
+    on, off = (line.rstrip(" |") for line in write_report(ablation).read_text().splitlines()[-2:])
+    assert on.split(" | ")[7] == "0.300 ± 0.000 (1 of 2 seeds)"
+    assert off.split(" | ")[7] == "-"
+
+
 def test_the_table_shows_each_variants_final_curriculum_level_and_top_two_share(tmp_path):
     ablation = Ablation(
         "go1-rough", "terrain.top_level_restart", ("1.0", "0.0"), 2, 2, None, tmp_path, "cpu", 8

@@ -1,5 +1,5 @@
-"""The eval metrics on hand-made steps: the tracking errors' equations, and no error where no step
-was measured; the checks of an eval request in the Python entry points."""
+"""The eval metrics on hand-made steps: the tracking errors' equations, and no error (a dash in the
+table) where no step was measured; the checks of an eval request in the Python entry points."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from locomotion.config import eval_num_envs, load_task
+from locomotion.deploy import format_table
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
 from locomotion.evaluate import RewardRates, TrackingMetrics, eval_env, json_text, terrain_matrix
@@ -71,6 +72,12 @@ def test_no_error_is_reported_when_every_robot_fell_in_the_warm_up():
     assert math.isnan(summary["lin_vel_error"]) and math.isnan(summary["yaw_rate_error"])
     assert summary["fall_rate"] == 1.0
     assert json.loads(json_text({"overall": summary}))["overall"]["lin_vel_error"] is None
+    assert format_table("eval", [("all", summary)]).splitlines()[-1].split()[:4] == [
+        "all",
+        "-",
+        "-",
+        "100.0%",
+    ]
 
 
 def test_the_python_entry_points_check_the_eval_request_too():
