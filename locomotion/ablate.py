@@ -132,12 +132,13 @@ def _over_training(seeds: list[Metrics], tag: str) -> list[float]:
 
 def _mean_std(values: list[float]) -> str:
     """Mean ± std over the seeds where the value is defined (a mean over no samples is NaN: e.g. air
-    time for a policy that never lifts a foot), saying how many those are when not all."""
+    time for a policy that never lifts a foot), saying how many those are when not all; one seed's
+    value alone has no std."""
     defined = [v for v in values if math.isfinite(v)]
     if not defined:
         return "-"
-    seeds = "" if len(defined) == len(values) else f" ({len(defined)} of {len(values)} seeds)"
-    return f"{np.mean(defined):.3f} ± {np.std(defined):.3f}{seeds}"
+    mean = f"{np.mean(defined):.3f}" + (f" ± {np.std(defined):.3f}" if len(defined) > 1 else "")
+    return mean + ("" if len(defined) == len(values) else f" ({len(defined)} of {len(values)} seeds)")
 
 
 def write_report(ablation: Ablation) -> Path:

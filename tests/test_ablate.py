@@ -82,7 +82,7 @@ def test_an_eval_figure_a_seed_lacks_is_averaged_over_the_seeds_that_have_it(tmp
         for seed, (returns, rates) in enumerate(seeds):
             _write_run(ablation.run_dir(value, seed), returns, rates, errors[value][seed])
     on, off = (line.rstrip(" |") for line in write_report(ablation).read_text().splitlines()[-2:])
-    assert on.split(" | ")[7] == "0.300 ± 0.000 (1 of 2 seeds)"
+    assert on.split(" | ")[7] == "0.300 (1 of 2 seeds)"
     assert off.split(" | ")[7] == "-"
 
 

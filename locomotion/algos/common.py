@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import copy
 import itertools
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any, TypedDict, cast
 
 import torch
 from tensordict import TensorDict
@@ -68,16 +68,28 @@ def polyak_update(online: nn.Module, target: nn.Module, tau: float) -> None:
         target_buffer.copy_(buffer)
 
 
-def replayable(optimizer: torch.optim.Optimizer, device: str) -> None:
-    """On CUDA, make an Adam or AdamW fused (a few kernels per step) and capturable (its step count on
-    the device, so that a CUDA graph can replay its step); elsewhere, neither. For an optimizer that
-    loaded a state, which brings the settings of the device it was saved on."""
+class AdamSettings(TypedDict):
+    fused: bool
+    capturable: bool
+
+
+def adam_settings(device: str) -> AdamSettings:
+    """Adam's (and AdamW's) settings on `device`: on CUDA fused (a few kernels per step) and
+    capturable (its step count on the device, so that a CUDA graph can replay its step); elsewhere
+    neither."""
     on_cuda = device.startswith("cuda")
+    return AdamSettings(fused=on_cuda, capturable=on_cuda)
+
+
+def restore_adam_settings(optimizer: torch.optim.Optimizer, device: str) -> None:
+    """`adam_settings` again, after `optimizer` loaded a state: that brings the settings of the device
+    it was saved on, and on CUDA each step count must be a float32 on its parameter's device."""
+    settings = adam_settings(device)
     for group in optimizer.param_groups:
-        group.update(fused=on_cuda, capturable=on_cuda)
-    if on_cuda:
-        for state in optimizer.state.values():
-            state["step"] = state["step"].to(device, torch.float32)
+        group.update(**settings)
+    if settings["capturable"]:
+        for param, state in optimizer.state.items():
+            state["step"] = state["step"].to(param.device, torch.float32)
 
 
 def frozen_copy(module: nn.Module) -> nn.Module:
@@ -223,11 +235,8 @@ class OffPolicyAlgorithm:
     def make_optimizer(
         self, kind: type[torch.optim.Adam], module: nn.Module, lr: float, weight_decay: float = 0.0
     ) -> torch.optim.Optimizer:
-        """An Adam (or AdamW, its subclass) over `module`; on CUDA fused and capturable (see
-        `replayable`)."""
-        on_cuda = self.device.startswith("cuda")
-        params = module.parameters()
-        return kind(params, lr=lr, weight_decay=weight_decay, fused=on_cuda, capturable=on_cuda)
+        """An Adam (or AdamW, its subclass) over `module`, with `adam_settings`."""
+        return kind(module.parameters(), lr=lr, weight_decay=weight_decay, **adam_settings(self.device))
 
     def autocast(self) -> torch.autocast:
         """bfloat16 autocast of the networks' forward passes, when `bf16` is on. Without its cache of
@@ -332,5 +341,5 @@ class OffPolicyAlgorithm:
         for name, part in self.checkpointed().items():
             part.load_state_dict(state[f"{name}_state_dict"])
             if isinstance(part, torch.optim.Optimizer):  # a checkpoint's settings are another device's
-                replayable(part, self.device)
+                restore_adam_settings(part, self.device)
         self.updates = state["updates"]

@@ -16,7 +16,7 @@ from tensordict import TensorDict
 from torch import nn
 
 from locomotion import distributed
-from locomotion.algos.common import replayable
+from locomotion.algos.common import adam_settings, restore_adam_settings
 from locomotion.config import PPOConfig, TaskConfig
 from locomotion.errors import UserInputError
 
@@ -182,10 +182,9 @@ class PPO(rsl_rl.algorithms.PPO):
             raise UserInputError(
                 "RND, symmetry, per-mini-batch advantages and mixed precision are not supported"
             )
-        on_cuda = self.device.startswith("cuda")
         self._lr = torch.tensor(self.learning_rate, device=self.device)  # the optimizer's, adapted in place
         params = itertools.chain(self.actor.parameters(), self.critic.parameters())
-        self.optimizer = torch.optim.Adam(params, lr=self._lr, fused=on_cuda, capturable=on_cuda)
+        self.optimizer = torch.optim.Adam(params, lr=self._lr, **adam_settings(self.device))
         transitions = self.storage.num_envs * self.storage.num_transitions_per_env
         self._mini_batch_size = transitions // self.num_mini_batches
         self._batch_indices = torch.zeros(self._mini_batch_size, dtype=torch.long, device=self.device)
@@ -293,7 +292,7 @@ class PPO(rsl_rl.algorithms.PPO):
         self._lr.fill_(self.learning_rate)
         for group in self.optimizer.param_groups:  # a checkpoint's settings would undo ours
             group["lr"] = self._lr
-        replayable(self.optimizer, self.device)
+        restore_adam_settings(self.optimizer, self.device)
         return resumed
 
     def _buffer_owners(self) -> list[nn.Module]:

@@ -99,9 +99,10 @@ class ReplayBuffer:
         written since it was recorded."""
         assert self.size > self.n_step, "the caller waits for learning_starts > n_step steps"
         # The newest n steps cannot start a window: their successors are not stored yet. Of the
-        # m = held − n that can, the offset ⌊u m⌋, u ~ U[0, 1), counts from the oldest held step.
+        # m = held − n that can, the offset ⌊u m⌋, u ~ U[0, 1), counts from the oldest held step
+        # (u in float64: in float32 its 2²⁴ values would favour some offsets by up to m / 2²⁴).
         can_start = self._held - self.n_step
-        offsets = (torch.rand(batch_size, device=self.device) * can_start).long()
+        offsets = (torch.rand(batch_size, dtype=torch.float64, device=self.device) * can_start).long()
         starts = (self._slot - self._held + offsets) % self.capacity
         envs = torch.randint(self.num_envs, (batch_size,), device=self.device)
         return self.gather(starts, envs)

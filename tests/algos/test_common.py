@@ -24,7 +24,7 @@ from locomotion.algos.common import (
 from locomotion.algos.replay_buffer import ReplayBuffer
 from locomotion.config import SACConfig, TD3Config
 from locomotion.sim.capture import CapturedStep
-from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY
+from tests.algos.conftest import NUM_ACTIONS, OBS_DIMS, TINY, make_batch
 
 
 def test_normalizer_statistics_equal_those_of_all_samples_at_once():
@@ -277,7 +277,8 @@ def test_a_state_saved_on_cuda_loads_with_the_settings_of_the_device_it_resumes_
     CPU they step as the CPU's, and the other way round (tests below) as CUDA's."""
     config = CONFIGS[name](**TINY)
     saved = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
-    saved.update(batch)
+    for _ in range(2):  # TD3 steps its actor every 2nd update: every optimizer gets a state
+        saved.update(batch)
     state = saved.state_dict()
     for key in [k for k in state if k.endswith("optimizer_state_dict")]:
         for group in state[key]["param_groups"]:
@@ -285,8 +286,9 @@ def test_a_state_saved_on_cuda_loads_with_the_settings_of_the_device_it_resumes_
     resumed = ALGORITHMS[name].load()(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
     resumed.load_state_dict(state)
     resumed.update(batch)  # a capturable step would refuse parameters on the CPU
+    resumed.update(batch)
     optimizers = [part for part in resumed.checkpointed().values() if isinstance(part, torch.optim.Optimizer)]
-    assert len(optimizers) == (3 if name == "sac" else 2)
+    assert len(optimizers) == (3 if name == "sac" else 2) and all(o.state for o in optimizers)
     assert all(not group["fused"] and not group["capturable"] for o in optimizers for group in o.param_groups)
 
 
@@ -295,19 +297,21 @@ OFF_POLICY_ON_GPU = {
     "td3": TD3Config(**TINY),
     "td3-c51": TD3Config(**TINY, distributional=True),
     "td3-bf16": TD3Config(**TINY, bf16=True),  # autocast, without its cache of cast weights
+    "td3-clipped-3-step": TD3Config(**TINY, max_grad_norm=1.0, n_step=3),
+    "td3-compiled": TD3Config(**TINY, compile=True),
     "ddpg": TD3Config(**TINY, twin_critics=False, target_policy_smoothing=False, policy_delay=1),
 }
 
 
 def updates_on_gpu(name: str, graph: bool) -> tuple[list[dict[str, float]], list[torch.Tensor]]:
-    """13 updates of `name` on CUDA, each kind's from a CUDA graph after its warm-ups if `graph`, the
-    last one under `set_sync_debug_mode("error")`; a step of data is added before each. Their losses
-    and the networks' weights after 12; then a CPU-saved state is loaded and checked."""
+    """12 updates of `name` on CUDA, each kind's from a CUDA graph after its warm-ups if `graph`, a
+    step of data added before each: their losses, and the networks' weights after them. Then one of
+    each kind under `set_sync_debug_mode("error")`, and a state saved on the CPU loaded and stepped."""
     config = OFF_POLICY_ON_GPU[name]
     implementation = ALGORITHMS["sac" if name == "sac" else "td3"].load()
     torch.manual_seed(0)
     algo = implementation(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cuda")
-    buffer = ReplayBuffer(32, 4, OBS_DIMS, NUM_ACTIONS, 1, 0.9, "cuda")
+    buffer = ReplayBuffer(32, 4, OBS_DIMS, NUM_ACTIONS, config.n_step, 0.9, "cuda")
     data = torch.Generator(device="cuda").manual_seed(1)
 
     def add_step() -> None:
@@ -329,18 +333,27 @@ def updates_on_gpu(name: str, graph: bool) -> tuple[list[dict[str, float]], list
     for _ in range(12):  # TD3: each kind 2 warm-ups, its recorded update, 3 replays
         add_step()
         losses.append({key: float(value) for key, value in steps[algo.count_update()]().items()})
-    kinds = (False, True) if algo.policy_delay == 2 else (True,)
+    kinds = (False, True) if algo.policy_delay > 1 else (True,)
     assert all(steps[kind].captured == graph for kind in kinds)
     weights = [p.detach().clone() for module in algo.checkpointed_modules() for p in module.parameters()]
-    torch.cuda.set_sync_debug_mode("error")  # an update, eager or replayed, reads nothing back
+    torch.cuda.set_sync_debug_mode("error")  # an update of each kind, eager or replayed, reads nothing back
     try:
-        steps[algo.count_update()]()
+        for _ in kinds:
+            steps[algo.count_update()]()
     finally:
         torch.cuda.set_sync_debug_mode("default")
-    algo.load_state_dict(implementation(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu").state_dict())
+    saved = implementation(config, OBS_DIMS, NUM_ACTIONS, 4, "critic", "cpu")
+    for _ in range(2):  # a state for every optimizer, its step counts on the CPU
+        saved.update(make_batch(config.batch_size))
+    algo.load_state_dict(saved.state_dict())
     for part in algo.checkpointed().values():
         if isinstance(part, torch.optim.Optimizer):
             assert all(group["fused"] and group["capturable"] for group in part.param_groups)
+            assert all(
+                state["step"].is_cuda and state["step"].dtype == torch.float32
+                for state in part.state.values()
+            )
+    update(True)  # it steps on CUDA
     return losses, weights
 
 

@@ -55,6 +55,18 @@ def test_a_buffer_not_yet_full_samples_only_the_steps_written():
     torch.testing.assert_close(batch.next_obs["policy"][:, 0], s + 2)
 
 
+def test_windows_start_uniformly_over_the_held_steps_that_can_start_one():
+    torch.manual_seed(0)
+    buffer = _buffer(capacity=7, n_step=3)
+    for t in range(10):  # holds steps 3 to 9, wrapped; 3 to 6 can start a window of 3
+        _add(buffer, t)
+    starts = buffer.sample(40_000).obs["policy"][:, 0] % 100
+    counts = torch.bincount(starts.long(), minlength=10)[3:7].float()
+    assert counts.sum() == 40_000
+    # each of 4 starts: 10,000 expected, a binomial std of about 87
+    torch.testing.assert_close(counts, torch.full((4,), 10_000.0), rtol=0, atol=400)
+
+
 def test_a_recorded_sample_draws_from_the_steps_written_since():
     """A CUDA graph of `sample` (emulated, tests/graph_replay.py) reads the buffer's fill from the
     device: replayed after more steps, and after the ring wrapped, it draws from what it holds then."""

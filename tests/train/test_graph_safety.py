@@ -70,7 +70,7 @@ def test_ppo_rollouts_replayed_from_a_graph_equal_eager_ones(tmp_path, monkeypat
 def capturable_adam_on_the_cpu(monkeypatch):
     """The off-policy algorithms' Adam and AdamW as on CUDA: capturable, their step counts tensors
     that no host reads (the CPU's own Adam reads its step on the host, which no graph may hold)."""
-    adam = importlib.import_module("torch.optim.adam")  # the module, which torch.optim.adam is not
+    adam = importlib.import_module("torch.optim.adam")  # torch.optim does not expose it as an attribute
     monkeypatch.setattr(adam, "_get_capturable_supported_devices", lambda *_: ["cpu"])
     make = OffPolicyAlgorithm.make_optimizer
 
@@ -153,4 +153,36 @@ def test_on_a_gpu_the_loop_collects_and_learns_through_its_own_replayed_steps(tm
     runner.alg.update()
     assert torch.equal(runner.alg._rollout["actions"], storage.actions.flatten(0, 1))  # learned from it
     for weight, before in zip(networks, weights, strict=True):
+        assert torch.isfinite(weight).all() and not torch.equal(weight, before)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA graphs need a GPU")
+def test_on_a_gpu_td3s_loop_collects_and_learns_through_its_own_replayed_steps(tmp_path):
+    """The off-policy runner's own CapturedSteps: collection and both kinds of update recorded in the
+    first iterations, then an iteration's updates replayed without a host sync, learning from the
+    steps collected through the collection's replays."""
+    torch.manual_seed(0)
+    task = load_task("go1-flat", (*small("td3"), "algo.td3.update_graph=true"))
+    env = LocomotionEnv(task, NUM_ENVS, device="cuda", seed=3)
+    runner = OffPolicyRunner(env, "td3", tmp_path, None, checkpoint_meta(env, "td3"))
+    for it in range(3):
+        runner._iteration(it, writer=None)
+    assert runner.collect_step.captured and all(step.captured for step in runner.update_steps.values())
+    weights = [
+        p.detach().clone() for p in (*runner.algo.actor.parameters(), *runner.algo.critic.parameters())
+    ]
+    held = int(runner.buffer._held)
+    with torch.no_grad():
+        runner.collect_step()
+    runner.buffer.steps += 1
+    assert int(runner.buffer._held) == held + 1  # the replayed collection stored a step
+    torch.cuda.set_sync_debug_mode("error")
+    try:
+        for _ in range(4):
+            runner.update_steps[runner.algo.count_update()]()
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
+    for weight, before in zip(
+        (*runner.algo.actor.parameters(), *runner.algo.critic.parameters()), weights, strict=True
+    ):
         assert torch.isfinite(weight).all() and not torch.equal(weight, before)
