@@ -295,7 +295,7 @@ def format_held_out(task: TaskConfig, checkpoint: Path, rows: list[dict]) -> str
     for r in rows:
         lines.append(
             f"{r['terrain']:>36}  {r['success_rate']:7.2f}  {r['fall_rate']:5.2f}  {r['distance_m']:10.2f}  "
-            f"{r['lin_vel_error']:11.3f}"
+            f"{number_cell(r['lin_vel_error'], 11, 3)}"
         )
     return "\n".join(lines)
 

@@ -15,7 +15,14 @@ from locomotion.config import eval_num_envs, load_task
 from locomotion.deploy import format_table
 from locomotion.env.env import LocomotionEnv
 from locomotion.errors import UserInputError
-from locomotion.evaluate import RewardRates, TrackingMetrics, eval_env, json_text, terrain_matrix
+from locomotion.evaluate import (
+    RewardRates,
+    TrackingMetrics,
+    eval_env,
+    format_held_out,
+    json_text,
+    terrain_matrix,
+)
 
 
 def _env(lin_vel, ang_vel, command):
@@ -78,6 +85,10 @@ def test_no_error_is_reported_when_every_robot_fell_in_the_warm_up():
         "-",
         "100.0%",
     ]
+    held_out = {"terrain": "stairs_up:step_height=0.18", "success_rate": 0.0, "distance_m": 0.0} | summary
+    assert (
+        format_held_out(load_task("go1-rough"), Path("m.pt"), [held_out]).splitlines()[-1].split()[-1] == "-"
+    )
 
 
 def test_the_python_entry_points_check_the_eval_request_too():
